@@ -1,0 +1,5 @@
+"""``python -m letvic`` runs the command-line interface."""
+
+from letvic.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,49 @@
+"""The ``letvic`` command line: one subcommand per user task, each a thin call into the library.
+
+Each subcommand lives in ``letvic/commands/<name>.py`` with two functions: ``add_arguments(parser)``
+and ``run(args) -> int``. Command modules import heavy dependencies (torch, the devkit) inside
+``run`` so that ``letvic --help`` and light commands start fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: subcommand -> (module, one-line help). The table is the whole list: no discovery, no registry.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "inspect": ("letvic.commands.inspect", "summarise a V2X-Seq-SPD root and sanity-check its calibration"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from letvic import __version__
+
+    parser = argparse.ArgumentParser(prog="letvic", description="LET-VIC cooperative LiDAR detection and tracking")
+    parser.add_argument("--version", action="version", version=f"letvic {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=help_text, description=(module.__doc__ or help_text).strip())
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    from letvic.errors import LetvicError
+
+    try:
+        return int(args._run(args) or 0)
+    except LetvicError as exc:
+        print(f"letvic {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"letvic {args.command}: interrupted", file=sys.stderr)
+        return 130

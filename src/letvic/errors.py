@@ -1,0 +1,26 @@
+"""Errors letvic raises for bad user input; the CLI prints them without a traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class LetvicError(Exception):
+    """Base class of user-facing errors (bad input, missing files, misconfiguration)."""
+
+
+class DataFormatError(LetvicError, ValueError):
+    """A dataset file is missing, unreadable or malformed.
+
+    The message always names the file, the field (when one is at fault) and what was expected.
+    """
+
+    def __init__(self, path: str | Path, message: str, field: str | None = None) -> None:
+        self.path = str(path)
+        self.field = field
+        where = f"{self.path}" + (f", field {field!r}" if field else "")
+        super().__init__(f"{where}: {message}")
+
+
+class ConfigError(LetvicError, ValueError):
+    """An invalid configuration value (the message names the key and the valid choices)."""
