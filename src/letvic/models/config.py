@@ -1,0 +1,244 @@
+"""Typed model configuration and the named presets (``paper``, ``small``, ``tiny``).
+
+Defaults are the released LET-VIC values (REFERENCE section 2); derived values (grid shapes, level
+count) are properties, never repeated by hand. Presets are plain functions returning a
+:class:`ModelConfig`; ``preset(name)`` picks one and names the valid choices on a typo.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field, replace
+
+from letvic.errors import ConfigError
+from letvic.geometry.bev_grid import BEVGrid
+
+VEHICLE_RANGE = (-51.2, -51.2, -5.0, 51.2, 51.2, 3.0)
+INFRASTRUCTURE_RANGE = (0.0, -51.2, -5.0, 102.4, 51.2, 3.0)
+
+
+class CECMode(enum.Enum):
+    """Calibration Error Compensation (paper Eq. 6-9): learnable metric offsets of reference points.
+
+    NONE: no compensation. GLOBAL: one (dx, dy) per side (as released, but zero-initialised).
+    PER_QUERY: one (dx, dy) per BEV cell and side (as Eq. 6-7 index it). PREDICTED: a small head
+    predicts each query's (dx, dy) per side from the query and the features it samples
+    (zero-initialised output layer).
+    """
+
+    NONE = "none"
+    GLOBAL = "global"
+    PER_QUERY = "per_query"
+    PREDICTED = "predicted"
+
+
+@dataclass(frozen=True)
+class PillarConfig:
+    """Pillarisation and the pillar feature net of one side.
+
+    Attributes:
+        point_cloud_range: [x_min, y_min, z_min, x_max, y_max, z_max] metres in that side's LiDAR frame.
+        pillar_size: (x, y) metres; the pillar height is the full z range.
+        max_points_per_pillar: points kept per pillar (random subset beyond it).
+        max_pillars_train, max_pillars_test: pillars kept per sweep.
+        in_features: per-point input features (x, y, z, intensity).
+        out_channels: pillar feature width (the scatter canvas channels).
+        legacy_decoration: reproduce mmdet3d's legacy decoration, which overwrites absolute x, y
+            with the pillar-centre offsets (off by default: a quirk, not a design).
+    """
+
+    point_cloud_range: tuple[float, float, float, float, float, float] = VEHICLE_RANGE
+    pillar_size: tuple[float, float] = (0.2, 0.2)
+    max_points_per_pillar: int = 100
+    max_pillars_train: int = 16000
+    max_pillars_test: int = 40000
+    in_features: int = 4
+    out_channels: int = 64
+    legacy_decoration: bool = False
+
+    @property
+    def grid(self) -> BEVGrid:
+        """The pillar canvas (rows = y, cols = x)."""
+        return BEVGrid.from_range(self.point_cloud_range, self.pillar_size)
+
+
+@dataclass(frozen=True)
+class TrunkConfig:
+    """Shared 2-D trunk: SECOND backbone + FPN neck with extra stride-2 levels (one set of weights)."""
+
+    stage_channels: tuple[int, ...] = (64, 128, 256)
+    stage_strides: tuple[int, ...] = (2, 2, 2)
+    stage_layers: tuple[int, ...] = (3, 5, 5)
+    fpn_channels: int = 256
+    extra_levels: int = 1
+
+    @property
+    def num_levels(self) -> int:
+        return len(self.stage_channels) + self.extra_levels
+
+
+@dataclass(frozen=True)
+class BEVEncoderConfig:
+    """Cooperative BEV encoder (Temporal Self-Attention -> VIC Cross-Attention -> FFN, post-norm).
+
+    Attributes:
+        bev_range: metric range of the BEV queries in the vehicle LiDAR frame.
+        bev_shape: (rows, cols) of BEV queries; the cell size is derived.
+        embed_dims: channel width C of BEV queries and of the FPN levels it reads.
+        num_layers, num_heads, ffn_dims, dropout: transformer sizes.
+        tsa_points: sampling points per head in temporal self-attention (1 level, queue of 2).
+        cross_points: sampling points per head, level and height anchor in VIC cross-attention.
+        height_anchors: reference heights per BEV query, evenly between z_min and z_max of bev_range.
+        cec: calibration error compensation mode.
+        query_chunk: BEV queries per chunk in the memory-bounded deformable attention.
+        use_prev_bev_at_inference: carry the previous BEV at inference (the release does not; False
+            only to reproduce it).
+    """
+
+    bev_range: tuple[float, float, float, float, float, float] = VEHICLE_RANGE
+    bev_shape: tuple[int, int] = (200, 200)
+    embed_dims: int = 256
+    num_layers: int = 6
+    num_heads: int = 8
+    ffn_dims: int = 512
+    dropout: float = 0.1
+    tsa_points: int = 4
+    cross_points: int = 8
+    height_anchors: int = 4
+    cec: CECMode = CECMode.GLOBAL
+    query_chunk: int = 10000
+    use_prev_bev_at_inference: bool = True
+
+    @property
+    def grid(self) -> BEVGrid:
+        rows, cols = self.bev_shape
+        r = self.bev_range
+        return BEVGrid.from_range(r, ((r[3] - r[0]) / cols, (r[4] - r[1]) / rows))
+
+
+@dataclass(frozen=True)
+class DecoderConfig:
+    """Track-query decoder (self-attention + deformable cross-attention into the BEV + FFN)."""
+
+    num_queries: int = 900
+    num_layers: int = 6
+    num_heads: int = 8
+    ffn_dims: int = 512
+    num_points: int = 4
+    dropout: float = 0.1
+    memory_bank: bool = False
+    memory_bank_len: int = 4
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Track-query lifecycle at inference and query interaction in training (released values)."""
+
+    birth_score: float = 0.4
+    miss_score: float = 0.35
+    max_misses: int = 5
+    report_score: float = 0.35
+    train_keep_iou: float = 0.5
+    train_drop_prob: float = 0.1
+    train_fp_ratio: float = 0.3
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """ClipMatcher loss: focal classification + weighted L1 on the 10-value box code."""
+
+    focal_gamma: float = 2.0
+    focal_alpha: float = 0.25
+    cls_weight: float = 2.0
+    box_weight: float = 0.25
+    code_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.2, 0.2)
+    match_cls_cost: float = 2.0
+    match_box_cost: float = 0.25
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The whole model. ``use_infrastructure=False`` is LET-V (the vehicle-only variant).
+
+    Attributes:
+        classes: detected classes, in label-index order.
+        vehicle_pillars, infrastructure_pillars: per-side pillarisation (own ranges, own weights).
+        trunk: the shared 2-D trunk.
+        encoder: the cooperative BEV encoder.
+        decoder: the track-query decoder.
+        tracking: lifecycle thresholds.
+        loss: criterion weights.
+        use_infrastructure: False gives LET-V: infrastructure features are never used (the same path
+            as a frame without infrastructure).
+    """
+
+    classes: tuple[str, ...] = ("car", "pedestrian", "bicycle", "traffic_cone")
+    vehicle_pillars: PillarConfig = field(default_factory=PillarConfig)
+    infrastructure_pillars: PillarConfig = field(
+        default_factory=lambda: PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE)
+    )
+    trunk: TrunkConfig = field(default_factory=TrunkConfig)
+    encoder: BEVEncoderConfig = field(default_factory=BEVEncoderConfig)
+    decoder: DecoderConfig = field(default_factory=DecoderConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    use_infrastructure: bool = True
+
+    def __post_init__(self) -> None:
+        if self.trunk.fpn_channels != self.encoder.embed_dims:
+            raise ConfigError(
+                f"trunk.fpn_channels ({self.trunk.fpn_channels}) must equal encoder.embed_dims "
+                f"({self.encoder.embed_dims})"
+            )
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.classes)
+
+    def vehicle_only(self) -> ModelConfig:
+        """The LET-V variant of this configuration."""
+        return replace(self, use_infrastructure=False)
+
+
+def paper() -> ModelConfig:
+    """The released LET-VIC sizes (``let_vic_delay0_10hz.py``)."""
+    return ModelConfig()
+
+
+def small() -> ModelConfig:
+    """CPU-trainable preset (2 cores, <= 100 ms per frame); see docs/model.md for how it was chosen."""
+    pillar = dict(pillar_size=(0.8, 0.8), max_points_per_pillar=32, max_pillars_train=6000, max_pillars_test=8000,
+                  out_channels=32)
+    return ModelConfig(
+        vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
+        infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
+        trunk=TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=1),
+        encoder=BEVEncoderConfig(bev_shape=(64, 64), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
+                                 tsa_points=4, cross_points=4, height_anchors=2),
+        decoder=DecoderConfig(num_queries=150, num_layers=3, num_heads=4, ffn_dims=128),
+    )
+
+
+def tiny() -> ModelConfig:
+    """The smallest sensible model, for tests (seconds per step on a CPU)."""
+    pillar = dict(pillar_size=(1.6, 1.6), max_points_per_pillar=16, max_pillars_train=2000, max_pillars_test=2000,
+                  out_channels=16)
+    return ModelConfig(
+        vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
+        infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
+        trunk=TrunkConfig(stage_channels=(16, 32, 32), stage_layers=(1, 1, 1), fpn_channels=32, extra_levels=1),
+        encoder=BEVEncoderConfig(bev_shape=(32, 32), embed_dims=32, num_layers=1, num_heads=2, ffn_dims=64,
+                                 tsa_points=2, cross_points=2, height_anchors=2, dropout=0.0),
+        decoder=DecoderConfig(num_queries=50, num_layers=2, num_heads=2, ffn_dims=64, num_points=2, dropout=0.0),
+    )
+
+
+PRESETS = {"paper": paper, "small": small, "tiny": tiny}
+
+
+def preset(name: str) -> ModelConfig:
+    """The named preset; raises ConfigError naming the valid presets on a typo."""
+    try:
+        return PRESETS[name]()
+    except KeyError:
+        raise ConfigError(f"unknown model preset {name!r}; expected one of {sorted(PRESETS)}") from None

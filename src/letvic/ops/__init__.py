@@ -1,0 +1,1 @@
+"""Numerically delicate kernels in pure PyTorch (multi-scale deformable attention)."""
