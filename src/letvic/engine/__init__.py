@@ -1,0 +1,1 @@
+"""Engine: training, inference, checkpoints and distributed execution (torch.distributed / torchrun)."""

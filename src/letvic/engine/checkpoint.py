@@ -1,0 +1,82 @@
+"""Checkpoints: weights in safetensors (cannot run code when loaded), training state beside them.
+
+A checkpoint is a folder-free pair of files written atomically (temporary file + ``os.replace``):
+
+- ``NAME.safetensors``: the model's state dict plus a JSON metadata string (config, step, metrics).
+- ``NAME.state.pt`` (optional, training only): optimiser, scheduler, RNG states and data position,
+  loaded with ``torch.load(weights_only=True)`` so it cannot execute code either.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+
+from letvic.errors import DataFormatError
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_weights(path: str | Path, state_dict: dict[str, torch.Tensor], metadata: dict[str, Any]) -> None:
+    """Write ``state_dict`` (tensors moved to CPU, made contiguous) and JSON ``metadata`` atomically."""
+    path = Path(path)
+    tensors = {k: v.detach().to("cpu").contiguous() for k, v in state_dict.items()}
+    _atomic_write(path, lambda tmp: save_file(tensors, tmp, metadata={"letvic": json.dumps(metadata)}))
+
+
+def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Read a weights file written by :func:`save_weights`: (state dict on CPU, metadata).
+
+    Raises:
+        DataFormatError: if the file is missing, not a safetensors file, or lacks letvic metadata.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(path, "checkpoint file not found")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            raw = (f.metadata() or {}).get("letvic")
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise DataFormatError(path, f"not a readable safetensors checkpoint ({exc})") from None
+    if raw is None:
+        raise DataFormatError(path, "no letvic metadata in the checkpoint", field="metadata.letvic")
+    try:
+        metadata = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(path, f"metadata is not valid JSON ({exc})", field="metadata.letvic") from None
+    return tensors, metadata
+
+
+def save_training_state(path: str | Path, state: dict[str, Any]) -> None:
+    """Atomically write optimiser / scheduler / RNG / data-position state (tensors and plain Python only)."""
+    _atomic_write(Path(path), lambda tmp: torch.save(state, tmp))
+
+
+def load_training_state(path: str | Path) -> dict[str, Any]:
+    """Read a training state with ``weights_only=True`` (no code execution)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataFormatError(path, "training state file not found")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for corrupt / unsafe pickles
+        raise DataFormatError(path, f"unreadable training state ({type(exc).__name__}: {exc})") from None

@@ -1,0 +1,46 @@
+import pickle
+
+import pytest
+import torch
+
+from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
+from letvic.errors import DataFormatError
+
+
+def test_weights_round_trip(tmp_path):
+    model = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4))
+    path = tmp_path / "m.safetensors"
+    save_weights(path, model.state_dict(), {"preset": "tiny", "step": 7})
+    tensors, meta = load_weights(path)
+    assert meta == {"preset": "tiny", "step": 7}
+    other = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4))
+    other.load_state_dict(tensors)
+    x = torch.randn(5, 3)
+    model.eval(), other.eval()
+    torch.testing.assert_close(model(x), other(x))
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_bad_weights_named(tmp_path):
+    with pytest.raises(DataFormatError, match="not found"):
+        load_weights(tmp_path / "missing.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"\x00" * 20)
+    with pytest.raises(DataFormatError, match="bad.safetensors"):
+        load_weights(bad)
+
+
+def test_training_state_refuses_code(tmp_path):
+    good = tmp_path / "s.pt"
+    save_training_state(good, {"step": 3, "rng": torch.get_rng_state()})
+    assert load_training_state(good)["step"] == 3
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("executed",))
+
+    evil = tmp_path / "evil.pt"
+    with open(evil, "wb") as f:
+        pickle.dump({"x": Evil()}, f, protocol=2)
+    with pytest.raises(DataFormatError, match="evil.pt"):
+        load_training_state(evil)
