@@ -1,0 +1,153 @@
+"""Multi-scale deformable attention (Deformable-DETR's sampling-and-weighting core) in pure PyTorch.
+
+Every query samples, per head ``m`` and feature level ``l``, ``P`` points of that level's value map by
+bilinear interpolation and returns their weighted sum; the heads are concatenated. No learned
+parameters live here (offset / weight prediction and the projections belong to the attention
+modules); this file owns only the numerics.
+
+Conventions (shared by both implementations):
+
+- ``value`` (B, S, M, D): per-head values of all levels, flattened level after level, each level
+  row-major (index ``r * W_l + c``), ``S = sum_l H_l * W_l``.
+- ``spatial_shapes`` (L, 2) long: (H_l, W_l) of each level, in the order of ``value``.
+- ``sampling_locations`` (B, Q, M, L, P, 2): normalised (x, y), x along columns, y along rows;
+  0 and 1 are the OUTER EDGES of the map (``grid_sample(align_corners=False)``): pixel centre ``c``
+  sits at ``(c + 0.5) / W_l``. Samples outside the map read zeros (zero padding).
+- ``attention_weights`` (B, Q, M, L, P): used as given (normalise them before the call).
+- Result (B, Q, M * D), head-major: channels ``m * D : (m + 1) * D`` are head ``m``.
+
+Two implementations with one signature:
+
+- :func:`ms_deform_attn_reference`: samples every level for every query, stacks them and weights the
+  stack. Simple, but it materialises ``B * M * D * Q * L * P`` values several times (about 8 GB for
+  one paper-size VIC cross-attention call).
+- :func:`ms_deform_attn` (the one to use): accumulates level by level and processes queries in chunks,
+  so its temporaries are ``B * M * D * query_chunk * P``. With autograd on, each chunk is
+  recomputed in the backward pass (activation checkpointing), so training memory stays bounded too.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+from torch.utils.checkpoint import checkpoint
+
+
+def _check_shapes(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
+                  attention_weights: Tensor) -> None:
+    if value.dim() != 4:
+        raise ValueError(f"value must be (B, S, M, D), got shape {tuple(value.shape)}")
+    if spatial_shapes.dim() != 2 or spatial_shapes.shape[1] != 2:
+        raise ValueError(f"spatial_shapes must be (L, 2), got shape {tuple(spatial_shapes.shape)}")
+    b, s, m, _ = value.shape
+    n_levels = spatial_shapes.shape[0]
+    if int((spatial_shapes[:, 0] * spatial_shapes[:, 1]).sum()) != s:
+        raise ValueError(f"value has S={s} positions but spatial_shapes {spatial_shapes.tolist()} sum to "
+                         f"{int((spatial_shapes[:, 0] * spatial_shapes[:, 1]).sum())}")
+    if (sampling_locations.dim() != 6 or sampling_locations.shape[0] != b or sampling_locations.shape[2] != m
+            or sampling_locations.shape[3] != n_levels or sampling_locations.shape[5] != 2):
+        raise ValueError(f"sampling_locations must be (B={b}, Q, M={m}, L={n_levels}, P, 2), "
+                         f"got shape {tuple(sampling_locations.shape)}")
+    if tuple(attention_weights.shape) != tuple(sampling_locations.shape[:5]):
+        raise ValueError(f"attention_weights must be {tuple(sampling_locations.shape[:5])} (B, Q, M, L, P), "
+                         f"got shape {tuple(attention_weights.shape)}")
+
+
+def _level_maps(value: Tensor, spatial_shapes: Tensor) -> list[Tensor]:
+    """(B, S, M, D) -> per level (B * M, D, H_l, W_l)."""
+    b, _, m, d = value.shape
+    sizes = [int(h) * int(w) for h, w in spatial_shapes.tolist()]
+    maps = []
+    for v, (h, w) in zip(value.split(sizes, dim=1), spatial_shapes.tolist()):
+        maps.append(v.permute(0, 2, 3, 1).reshape(b * m, d, int(h), int(w)))
+    return maps
+
+
+def _grid(locations: Tensor, dtype: torch.dtype) -> Tensor:
+    """(B, Q, M, P, 2) in [0, 1] -> (B * M, Q, P, 2) in grid_sample's [-1, 1]."""
+    b, q, m, p, _ = locations.shape
+    return (2.0 * locations.to(dtype) - 1.0).permute(0, 2, 1, 3, 4).reshape(b * m, q, p, 2)
+
+
+def _sample(level_map: Tensor, grid: Tensor) -> Tensor:
+    """(N, D, H, W) sampled at (N, Q, P, 2) -> (N, D, Q, P), bilinear, zero padding, edge convention."""
+    return F.grid_sample(level_map, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+def ms_deform_attn_reference(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
+                             attention_weights: Tensor, query_chunk: int | None = None) -> Tensor:
+    """Straightforward stack-then-weight multi-scale deformable attention (see the module docstring).
+
+    Args:
+        value: (B, S, M, D).
+        spatial_shapes: (L, 2) long, (H_l, W_l).
+        sampling_locations: (B, Q, M, L, P, 2) normalised (x, y).
+        attention_weights: (B, Q, M, L, P).
+        query_chunk: ignored (kept for a common signature).
+
+    Returns:
+        (B, Q, M * D).
+    """
+    _check_shapes(value, spatial_shapes, sampling_locations, attention_weights)
+    b, _, m, d = value.shape
+    _, q, _, n_levels, p, _ = sampling_locations.shape
+    sampled = []
+    for lvl, level_map in enumerate(_level_maps(value, spatial_shapes)):
+        sampled.append(_sample(level_map, _grid(sampling_locations[:, :, :, lvl], value.dtype)))
+    stacked = torch.stack(sampled, dim=-2).flatten(-2)  # (B*M, D, Q, L*P)
+    weights = attention_weights.permute(0, 2, 1, 3, 4).reshape(b * m, 1, q, n_levels * p).to(stacked.dtype)
+    out = (stacked * weights).sum(-1)  # (B*M, D, Q)
+    return out.view(b, m * d, q).transpose(1, 2).contiguous()
+
+
+def _chunk_forward(level_maps: tuple[Tensor, ...], locations: Tensor, weights: Tensor) -> Tensor:
+    """One query chunk. locations (B, q, M, L, P, 2), weights (B, q, M, L, P) -> (B * M, q, D)."""
+    b, q, m, _, p, _ = locations.shape
+    out = None
+    for lvl, level_map in enumerate(level_maps):
+        s = _sample(level_map, _grid(locations[:, :, :, lvl], level_map.dtype))  # (B*M, D, q, P)
+        w = weights[:, :, :, lvl].permute(0, 2, 1, 3).reshape(b * m, q, p, 1).to(s.dtype)
+        # (B*M, q, D, P) x (B*M, q, P, 1) -> (B*M, q, D): a batched matmul, no weighted copy of s.
+        contrib = torch.matmul(s.permute(0, 2, 1, 3), w).squeeze(-1)
+        out = contrib if out is None else out + contrib
+    assert out is not None
+    return out
+
+
+def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
+                   attention_weights: Tensor, query_chunk: int | None = None) -> Tensor:
+    """Memory-bounded multi-scale deformable attention: level-by-level accumulation, query chunks.
+
+    Same contract and result as :func:`ms_deform_attn_reference` (see the module docstring).
+
+    Args:
+        value: (B, S, M, D).
+        spatial_shapes: (L, 2) long, (H_l, W_l).
+        sampling_locations: (B, Q, M, L, P, 2) normalised (x, y); 0 / 1 = outer map edges.
+        attention_weights: (B, Q, M, L, P).
+        query_chunk: queries per chunk (None: all at once, still level by level). With autograd on
+            and more than one chunk, every chunk is checkpointed (recomputed in backward).
+
+    Returns:
+        (B, Q, M * D).
+    """
+    _check_shapes(value, spatial_shapes, sampling_locations, attention_weights)
+    b, _, m, d = value.shape
+    q = sampling_locations.shape[1]
+    level_maps = tuple(_level_maps(value, spatial_shapes))
+    chunk = q if query_chunk is None or query_chunk <= 0 else min(int(query_chunk), q)
+    if q == 0:
+        return value.new_zeros((b, 0, m * d))
+    use_ckpt = torch.is_grad_enabled() and chunk < q and (
+        value.requires_grad or sampling_locations.requires_grad or attention_weights.requires_grad)
+    parts = []
+    for start in range(0, q, chunk):
+        loc = sampling_locations[:, start:start + chunk]
+        w = attention_weights[:, start:start + chunk]
+        if use_ckpt:
+            parts.append(checkpoint(_chunk_forward, level_maps, loc, w, use_reentrant=False))
+        else:
+            parts.append(_chunk_forward(level_maps, loc, w))
+    out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)  # (B*M, Q, D)
+    return out.view(b, m, q, d).permute(0, 2, 1, 3).reshape(b, q, m * d)
