@@ -87,3 +87,8 @@ def test_wrap_angle_range(a):
     assert np.sin(w) == pytest.approx(np.sin(a), abs=1e-9)
     arr = wrap_angle(np.array([a, a + 2 * np.pi]))
     np.testing.assert_allclose(np.cos(arr), np.cos(a), atol=1e-9)
+
+
+def test_invert_affine_falls_back_to_general_inverse():
+    A = make_transform(np.diag([1.1, -1.1, 1.1]) @ rotation_z(0.4), [1.0, -2.0, 0.3])
+    np.testing.assert_allclose(invert(A) @ A, np.eye(4), atol=1e-12)

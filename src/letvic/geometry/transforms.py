@@ -56,9 +56,15 @@ def compose(*transforms: np.ndarray) -> np.ndarray:
 
 
 def invert(T: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid transform, using R^T (exact for orthonormal R): ``invert(T_a_from_b) = T_b_from_a``."""
+    """Inverse of a transform: ``invert(T_a_from_b) = T_b_from_a``.
+
+    Rigid transforms take the exact closed form (R^T, -R^T t). Affine ones (the scaled or mirrored
+    vehicle frames of data augmentation) fall back to a general matrix inverse.
+    """
     T = np.asarray(T, dtype=np.float64)
     R, t = T[:3, :3], T[:3, 3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-9):
+        return np.linalg.inv(T)
     out = np.eye(4)
     out[:3, :3] = R.T
     out[:3, 3] = -R.T @ t
