@@ -1,0 +1,60 @@
+"""Optimiser and learning-rate schedule (released values as defaults).
+
+AdamW, lr 2e-4, weight decay 0.01, the backbone (pillar encoders and the shared 2-D trunk) at
+0.1 x lr, gradient clipping at norm 35, cosine decay to ``min_lr_ratio`` x lr after a linear warm-up
+of 500 iterations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Attributes:
+    lr: peak learning rate. weight_decay: AdamW decoupled decay.
+    backbone_lr_mult: factor for parameters whose name starts with one of ``backbone_prefixes``.
+    grad_clip: max global gradient norm (0 disables). warmup_iters: linear warm-up length.
+    warmup_ratio: lr factor at iteration 0. min_lr_ratio: final lr factor of the cosine.
+    """
+
+    lr: float = 2e-4
+    weight_decay: float = 0.01
+    backbone_lr_mult: float = 0.1
+    backbone_prefixes: tuple[str, ...] = ("vehicle_pillars.", "infrastructure_pillars.", "trunk.")
+    grad_clip: float = 35.0
+    warmup_iters: int = 500
+    warmup_ratio: float = 1.0 / 3.0
+    min_lr_ratio: float = 1e-3
+
+
+def build_optimizer(named_params: Iterable[tuple[str, torch.nn.Parameter]], cfg: OptimConfig) -> torch.optim.AdamW:
+    """AdamW with two parameter groups: backbone (lr x backbone_lr_mult) and the rest."""
+    backbone, rest = [], []
+    for name, p in named_params:
+        if not p.requires_grad:
+            continue
+        (backbone if name.startswith(cfg.backbone_prefixes) else rest).append(p)
+    groups = [{"params": rest, "lr": cfg.lr, "name": "default"}]
+    if backbone:
+        groups.append({"params": backbone, "lr": cfg.lr * cfg.backbone_lr_mult, "name": "backbone"})
+    return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+
+def lr_factor(iteration: int, total_iters: int, cfg: OptimConfig) -> float:
+    """Multiplier of each group's base lr at ``iteration`` (0-based) of ``total_iters``."""
+    if cfg.warmup_iters > 0 and iteration < cfg.warmup_iters:
+        return cfg.warmup_ratio + (1.0 - cfg.warmup_ratio) * iteration / cfg.warmup_iters
+    span = max(1, total_iters - cfg.warmup_iters)
+    progress = min(1.0, (iteration - cfg.warmup_iters) / span)
+    return cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def build_scheduler(optimizer: torch.optim.Optimizer, total_iters: int, cfg: OptimConfig) -> torch.optim.lr_scheduler.LambdaLR:
+    """Per-iteration scheduler (call ``step()`` after each optimiser step)."""
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda it: lr_factor(it, total_iters, cfg))
