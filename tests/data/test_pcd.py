@@ -1,0 +1,104 @@
+"""PCD reading and writing: encodings, NaN rows, truncated and corrupt files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from letvic.data.pcd import PCD_ENCODINGS, read_pcd, read_pcd_with_count, write_pcd
+from letvic.errors import DataFormatError
+
+
+def _points(n: int = 200, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(0, 30, size=(n, 4)).astype(np.float32)
+    pts[:, 3] = rng.integers(0, 256, n)
+    return pts
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_round_trip_each_encoding(tmp_path, encoding):
+    pts = _points()
+    path = tmp_path / f"c_{encoding}.pcd"
+    write_pcd(path, pts, encoding)
+    assert f"DATA {encoding}".encode() in path.read_bytes()[:400]
+    got = read_pcd(path)
+    assert got.dtype == np.float32 and got.shape == (200, 4)
+    np.testing.assert_allclose(got, pts, rtol=1e-6, atol=1e-4 if encoding == "ascii" else 0)
+
+
+def test_compressible_binary_compressed_is_smaller(tmp_path):
+    pts = np.zeros((5000, 4), np.float32)
+    pts[:, 0] = np.arange(5000) % 7
+    write_pcd(tmp_path / "a.pcd", pts, "binary")
+    write_pcd(tmp_path / "b.pcd", pts, "binary_compressed")
+    assert (tmp_path / "b.pcd").stat().st_size < (tmp_path / "a.pcd").stat().st_size / 2
+    np.testing.assert_array_equal(read_pcd(tmp_path / "b.pcd"), pts)
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_nan_rows_dropped_and_counted(tmp_path, encoding):
+    pts = _points(50)
+    pts[3, 0] = np.nan
+    pts[7, 2] = np.nan
+    pts[9, 1] = np.inf
+    pts[11, 3] = np.nan  # NaN intensity alone does not drop a point
+    write_pcd(tmp_path / "n.pcd", pts, encoding)
+    got, dropped = read_pcd_with_count(tmp_path / "n.pcd")
+    assert dropped == 3
+    keep = np.ones(50, bool)
+    keep[[3, 7, 9]] = False
+    np.testing.assert_allclose(got[:, :3], pts[keep, :3], rtol=1e-6, atol=1e-4)
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_empty_cloud(tmp_path, encoding):
+    write_pcd(tmp_path / "e.pcd", np.zeros((0, 4)), encoding)
+    assert read_pcd(tmp_path / "e.pcd").shape == (0, 4)
+
+
+@pytest.mark.parametrize("encoding", ["binary", "ascii"])
+@pytest.mark.parametrize("cut", [0.5, 0.999])
+def test_truncated_file_names_the_file(tmp_path, encoding, cut):
+    path = tmp_path / "t.pcd"
+    write_pcd(path, _points(300), encoding)
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * cut)])
+    with pytest.raises(DataFormatError) as err:
+        read_pcd(path)
+    assert str(path) in str(err.value)
+
+
+def test_truncated_binary_compressed(tmp_path):
+    path = tmp_path / "t.pcd"
+    pts = np.zeros((3000, 4), np.float32)
+    pts[:, 1] = np.arange(3000) % 5
+    write_pcd(path, pts, "binary_compressed")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) - 20])
+    with pytest.raises(DataFormatError, match="t.pcd"):
+        read_pcd(path)
+
+
+def test_garbage_and_missing_file(tmp_path):
+    bad = tmp_path / "g.pcd"
+    bad.write_bytes(b"\x00\xff\xfe not a pcd")
+    with pytest.raises(DataFormatError, match="g.pcd"):
+        read_pcd(bad)
+    with pytest.raises(DataFormatError, match="does not exist"):
+        read_pcd(tmp_path / "absent.pcd")
+
+
+def test_missing_intensity_reads_zero(tmp_path):
+    path = tmp_path / "xyz.pcd"
+    header = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+              "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\n4 5 6\n")
+    path.write_text(header)
+    np.testing.assert_array_equal(read_pcd(path), [[1, 2, 3, 0], [4, 5, 6, 0]])
+
+
+def test_write_rejects_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="encoding"):
+        write_pcd(tmp_path / "x.pcd", _points(3), "lzf")
+    with pytest.raises(ValueError, match="N, 4"):
+        write_pcd(tmp_path / "x.pcd", np.zeros((3, 3)))
