@@ -1,0 +1,192 @@
+"""ClipMatcher: the training-time identity assigner and loss (MOTR / UniAD semantics).
+
+Per frame:
+
+1. **Inherited identities.** A track query keeps the object it was assigned on earlier frames (by
+   track id); once that object is absent from the frame's GT, its target is background.
+2. **Hungarian matching** (scipy ``linear_sum_assignment``) of the NEW (detect) queries to the GT
+   objects no live track query holds, on the last decoder layer, with cost
+   ``match_cls_cost x focal cost + match_box_cost x L1`` on the first 8 box-code entries.
+3. **Loss** for every decoder layer with the same assignment: sigmoid focal loss over all queries and
+   classes (gamma 2, alpha 0.25, x ``cls_weight``) + weighted L1 on the box code of matched queries
+   (x ``box_weight``, ``code_weights``), each normalised by the number of GT boxes of the frame
+   (averaged over processes with ``torch.distributed`` when it is initialised, min 1).
+
+Losses are summed over layers and over the frames of a clip; :meth:`ClipMatcher.clip_loss` returns
+the total. The model does not own this object: the training loop creates it and passes it to
+:meth:`letvic.models.letvic.LETVIC.step` as the identity assigner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
+from torch import Tensor
+
+from letvic.models.box_coder import encode
+from letvic.models.config import LossConfig
+from letvic.models.inputs import GroundTruth
+from letvic.models.query_interaction import bev_iou_nearest
+from letvic.models.track_state import IdentityAssignment, QueryCandidates
+
+#: box-code entries used by the matching cost (centre, size, heading; not velocity)
+MATCH_CODE_ENTRIES = 8
+
+
+def sigmoid_focal_loss(logits: Tensor, targets: Tensor, gamma: float, alpha: float) -> Tensor:
+    """Element-wise sigmoid focal loss; logits and {0, 1} targets of the same shape."""
+    p = torch.sigmoid(logits)
+    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
+    p_t = p * targets + (1 - p) * (1 - targets)
+    a_t = alpha * targets + (1 - alpha) * (1 - targets)
+    return a_t * (1 - p_t) ** gamma * ce
+
+
+def focal_match_cost(logits: Tensor, gt_labels: Tensor, gamma: float, alpha: float, eps: float = 1e-12) -> Tensor:
+    """(Q, K) logits, (G,) labels -> (Q, G) focal classification cost (DETR-style)."""
+    p = torch.sigmoid(logits)
+    neg = -(1 - p + eps).log() * (1 - alpha) * p.pow(gamma)
+    pos = -(p + eps).log() * alpha * (1 - p).pow(gamma)
+    return pos[:, gt_labels] - neg[:, gt_labels]
+
+
+def normalizer(num_boxes: int, device: torch.device) -> Tensor:
+    """Number of GT boxes averaged over processes (all-reduce when distributed), at least 1."""
+    n = torch.tensor(float(num_boxes), device=device)
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.all_reduce(n)
+        n = n / torch.distributed.get_world_size()
+    return n.clamp_min(1.0)
+
+
+@dataclass
+class FrameLoss:
+    """Losses of one frame: (L,) per decoder layer, already weighted and normalised.
+
+    Attributes:
+        cls: (L,) focal classification loss x cls_weight. box: (L,) L1 loss x box_weight.
+        num_gt: GT boxes of the frame. num_matched: queries with an assigned object.
+    """
+
+    cls: Tensor
+    box: Tensor
+    num_gt: int
+    num_matched: int
+
+    @property
+    def total(self) -> Tensor:
+        return self.cls.sum() + self.box.sum()
+
+
+@dataclass
+class ClipLoss:
+    """Sum over the frames of a clip; ``total`` is what the optimiser minimises."""
+
+    total: Tensor
+    cls: Tensor
+    box: Tensor
+    frames: list[FrameLoss] = field(default_factory=list)
+
+
+class ClipMatcher:
+    """Training identity assigner + loss over a clip (see the module docstring)."""
+
+    def __init__(self, cfg: LossConfig, num_classes: int) -> None:
+        if len(cfg.code_weights) != 10:
+            raise ValueError(f"LossConfig.code_weights needs 10 values, got {len(cfg.code_weights)}")
+        self.cfg = cfg
+        self.num_classes = num_classes
+        self.frames: list[FrameLoss] = []
+        self._identity: dict[str, int] = {}
+
+    def start_clip(self) -> None:
+        """Forget the identities and losses of the previous clip."""
+        self.frames = []
+        self._identity = {}
+
+    def identity_of(self, track_id: str) -> int:
+        """Stable integer identity of a GT track-id string within the clip."""
+        return self._identity.setdefault(track_id, len(self._identity))
+
+    def match(self, candidates: QueryCandidates, gt: GroundTruth) -> Tensor:
+        """(N,) long index of each query's GT object (-1: background)."""
+        n = len(candidates)
+        device = candidates.ids.device
+        target = torch.full((n,), -1, dtype=torch.long, device=device)
+        gt_ids = [self.identity_of(t) for t in gt.track_ids]
+        where = {ident: g for g, ident in enumerate(gt_ids)}
+        held = set()
+        track_idx = candidates.is_track.nonzero().flatten().tolist()
+        ids = candidates.ids.tolist()
+        for q in track_idx:
+            g = where.get(ids[q]) if ids[q] >= 0 else None
+            if g is not None and g not in held:
+                target[q] = g
+                held.add(g)
+        free_gt = [g for g in range(len(gt)) if g not in held]
+        new_q = (~candidates.is_track).nonzero().flatten()
+        if free_gt and new_q.numel() > 0:
+            cfg = self.cfg
+            free = torch.as_tensor(free_gt, dtype=torch.long, device=device)
+            with torch.no_grad():
+                logits = candidates.class_logits[-1, new_q].float()
+                pred = candidates.box_codes[-1, new_q, :MATCH_CODE_ENTRIES].float()
+                tgt = encode(gt.boxes[free])[:, :MATCH_CODE_ENTRIES]
+                cost = (cfg.match_cls_cost * focal_match_cost(logits, gt.labels[free], cfg.focal_gamma,
+                                                              cfg.focal_alpha)
+                        + cfg.match_box_cost * torch.cdist(pred, tgt, p=1))
+            rows, cols = linear_sum_assignment(np.nan_to_num(cost.cpu().numpy(), nan=1e6, posinf=1e6))
+            target[new_q[torch.as_tensor(rows, dtype=torch.long, device=device)]] = free[
+                torch.as_tensor(cols, dtype=torch.long, device=device)]
+        return target
+
+    def frame_loss(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> FrameLoss:
+        """Focal + L1 losses of every decoder layer for a given assignment ``target`` (N,)."""
+        cfg = self.cfg
+        logits = candidates.class_logits.float()  # (L, N, K)
+        codes = candidates.box_codes.float()  # (L, N, 10)
+        num = normalizer(len(gt), logits.device)
+        onehot = torch.zeros_like(logits[0])
+        matched = (target >= 0).nonzero().flatten()
+        if matched.numel():
+            onehot[matched, gt.labels[target[matched]]] = 1.0
+        cls = torch.stack([sigmoid_focal_loss(lg, onehot, cfg.focal_gamma, cfg.focal_alpha).sum() for lg in logits])
+        cls = cfg.cls_weight * cls / num
+        if matched.numel():
+            tgt = encode(gt.boxes[target[matched]])
+            valid = torch.isfinite(tgt)
+            w = torch.as_tensor(cfg.code_weights, dtype=codes.dtype, device=codes.device) * valid
+            diff = (codes[:, matched] - torch.nan_to_num(tgt)[None]).abs() * w
+            box = cfg.box_weight * diff.sum(dim=(1, 2)) / num
+        else:
+            box = codes.sum(dim=(1, 2)) * 0.0
+        return FrameLoss(cls=cls, box=box, num_gt=len(gt), num_matched=int(matched.numel()))
+
+    def assign(self, candidates: QueryCandidates, gt: GroundTruth | None) -> IdentityAssignment:
+        """Assign identities for one frame and record its loss (see the module docstring)."""
+        if gt is None:
+            raise ValueError("ClipMatcher needs the frame's ground truth (prepare inputs with with_gt=True)")
+        target = self.match(candidates, gt)
+        self.frames.append(self.frame_loss(candidates, gt, target))
+        matched = target >= 0
+        ids = torch.full_like(target, -1)
+        iou = torch.zeros(len(candidates), device=target.device)
+        if bool(matched.any()):
+            gt_ids = torch.as_tensor([self.identity_of(t) for t in gt.track_ids], dtype=torch.long,
+                                     device=target.device)
+            ids[matched] = gt_ids[target[matched]]
+            iou[matched] = bev_iou_nearest(candidates.boxes[matched].detach().float(), gt.boxes[target[matched]])
+        return IdentityAssignment(ids=ids, keep=matched, miss_counts=torch.zeros_like(candidates.miss_counts),
+                                  report=matched, next_id=candidates.next_id, iou=iou)
+
+    def clip_loss(self) -> ClipLoss:
+        """Sum of the recorded frame losses (raises if no frame was assigned)."""
+        if not self.frames:
+            raise ValueError("ClipMatcher.clip_loss: no frame was assigned since start_clip()")
+        cls = torch.stack([f.cls for f in self.frames]).sum(0)
+        box = torch.stack([f.box for f in self.frames]).sum(0)
+        return ClipLoss(total=cls.sum() + box.sum(), cls=cls, box=box, frames=list(self.frames))
