@@ -126,3 +126,16 @@ def test_zero_queries():
     gen = torch.Generator().manual_seed(5)
     value, shapes, loc, weights = make_inputs(gen, q=0)
     assert ms_deform_attn(value, shapes, loc, weights, query_chunk=4).shape == (2, 0, 6)
+
+
+def test_low_precision_value_sampled_in_float32():
+    gen = torch.Generator().manual_seed(6)
+    value, shapes, loc, weights = make_inputs(gen, b=1, q=20, m=2, d=4, shapes=((64, 64), (8, 8)), p=2,
+                                              dtype=torch.float32)
+    ref = ms_deform_attn_reference(value.bfloat16().float(), shapes, loc, weights)
+    out = ms_deform_attn(value.bfloat16(), shapes, loc, weights.bfloat16(), query_chunk=7)
+    assert out.dtype == torch.bfloat16
+    torch.testing.assert_close(out.float(), ref, atol=3e-2, rtol=1e-2)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out2 = ms_deform_attn(value.bfloat16(), shapes, loc, weights)
+    assert out2.dtype == torch.bfloat16 and torch.isfinite(out2.float()).all()

@@ -24,6 +24,8 @@ Two implementations with one signature:
 - :func:`ms_deform_attn` (the one to use): accumulates level by level and processes queries in chunks,
   so its temporaries are ``B * M * D * query_chunk * P``. With autograd on, each chunk is
   recomputed in the backward pass (activation checkpointing), so training memory stays bounded too.
+  float16 / bfloat16 inputs (autocast) are sampled in float32 (sub-pixel positions on a 256-cell map
+  need more than bfloat16's 8 mantissa bits) and the result is returned in the value's dtype.
 """
 
 from __future__ import annotations
@@ -133,6 +135,12 @@ def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Te
         (B, Q, M * D).
     """
     _check_shapes(value, spatial_shapes, sampling_locations, attention_weights)
+    if value.dtype in (torch.float16, torch.bfloat16):
+        # Low precision cannot hold sub-pixel positions on large maps: sample in float32, return as given.
+        with torch.autocast(device_type=value.device.type, enabled=False):
+            out = ms_deform_attn(value.float(), spatial_shapes, sampling_locations.float(),
+                                 attention_weights.float(), query_chunk)
+        return out.to(value.dtype)
     b, _, m, d = value.shape
     q = sampling_locations.shape[1]
     level_maps = tuple(_level_maps(value, spatial_shapes))
