@@ -104,7 +104,7 @@ def _convex_hull_area(points: np.ndarray) -> np.ndarray:
     cross = x[:, :, None] * y[:, None, :] - y[:, :, None] * x[:, None, :]  # (P, K, K)
     dot = x[:, :, None] * x[:, None, :] + y[:, :, None] * y[:, None, :]
     sq = np.einsum("pkk->pk", dot)  # |x_a|^2
-    length = np.sqrt(np.maximum(sq[:, :, None] + sq[:, None, :] - 2 * dot, 0.0))  # (P, i, j)
+    length = np.linalg.norm(points[:, None, :, :] - points[:, :, None, :], axis=-1)  # (P, i, j): |x_j - x_i|
     earlier = np.tril(np.ones((K, K), dtype=bool), k=-1)  # earlier[i, j]: j < i
     canonical = ~((length < _EPS) & earlier[None]).any(axis=2)  # (P, K): no earlier duplicate
     safe = np.maximum(length, _EPS)
