@@ -1,0 +1,197 @@
+"""Typed configuration of the cooperative LiDAR simulator, with the presets demo / benchmark / sparse.
+
+Every magnitude that shapes the data (sensor layout, traffic density, timing, calibration error,
+noise) is a field here with its unit; ``preset(name)`` returns a ready ``SimConfig`` and
+``SimConfig.replace(...)`` gives overrides (the CLI flags map onto it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from letvic.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """A spinning (or fan-limited) LiDAR with a regular grid of rays in its own frame.
+
+    Attributes:
+        beams: number of laser rows.
+        elevation_min_deg, elevation_max_deg: vertical field in the sensor's own frame (degrees).
+        azimuth_res_deg: horizontal step between columns (degrees).
+        azimuth_fov_deg: horizontal field (360 for a spinning LiDAR; a fan centred on +x otherwise).
+        max_range_m: returns beyond this range are lost (metres).
+        range_noise_m: standard deviation of the Gaussian range noise (metres).
+        dropout: probability that a return is lost at random.
+        height_m: mount height of the sensor above the ground (metres).
+        pitch_deg: downward pitch of the sensor (degrees, positive looks down).
+    """
+
+    beams: int = 32
+    elevation_min_deg: float = -25.0
+    elevation_max_deg: float = 15.0
+    azimuth_res_deg: float = 0.2
+    azimuth_fov_deg: float = 360.0
+    max_range_m: float = 120.0
+    range_noise_m: float = 0.02
+    dropout: float = 0.05
+    height_m: float = 1.9
+    pitch_deg: float = 0.0
+
+    def validate(self, name: str) -> None:
+        if self.beams < 1:
+            raise ConfigError(f"{name}.beams must be >= 1, got {self.beams}")
+        if not self.elevation_max_deg > self.elevation_min_deg:
+            raise ConfigError(f"{name}: elevation_max_deg must exceed elevation_min_deg")
+        if not 0 < self.azimuth_fov_deg <= 360 or self.azimuth_res_deg <= 0:
+            raise ConfigError(f"{name}: azimuth_fov_deg must be in (0, 360] and azimuth_res_deg > 0")
+        if self.max_range_m <= 0 or self.range_noise_m < 0 or not 0 <= self.dropout < 1:
+            raise ConfigError(f"{name}: need max_range_m > 0, range_noise_m >= 0, 0 <= dropout < 1")
+
+
+def _vehicle_lidar() -> LidarConfig:
+    return LidarConfig()
+
+
+def _infrastructure_lidar() -> LidarConfig:
+    return LidarConfig(
+        beams=64, elevation_min_deg=-22.0, elevation_max_deg=8.0, azimuth_res_deg=0.125,
+        azimuth_fov_deg=100.0, max_range_m=150.0, range_noise_m=0.02, dropout=0.03, height_m=6.0,
+        pitch_deg=12.0,
+    )
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines a simulated V2X-Seq-SPD dataset.
+
+    Attributes:
+        sequences: number of cooperative sequences.
+        seconds: length of each sequence (seconds).
+        frame_rate_hz: sweep rate of both sensors (Hz).
+        seed: master seed; the whole dataset is a function of (config, seed).
+        split_fractions: (train, val, test) shares of the sequences (by sequence).
+        vehicle_lidar, infrastructure_lidar: the two sensors.
+        infra_phase_max_s: the infrastructure clock lags the vehicle clock by a per-sequence phase
+            drawn uniformly in [0, infra_phase_max_s] (seconds).
+        calib_error_m: per-sequence translation error of the written virtuallidar_to_world, drawn
+            with a uniform direction and a magnitude uniform in [0.3, 1] x calib_error_m (metres).
+        calib_error_deg: per-sequence yaw error, uniform in [-1, 1] x calib_error_deg (degrees).
+        system_error_fraction: ``system_error_offset`` estimates this share of the true (dx, dy) error.
+        system_error_noise_m: standard deviation of the noise on ``system_error_offset`` (metres).
+        localization_noise_m, localization_noise_deg: per-frame noise of the written novatel_to_world.
+        min_points: an actor is labelled by a side when it has at least this many points there.
+        lanes_per_direction: (min, max) lanes per direction, drawn per road and sequence.
+        vehicle_rate_per_lane_hz: Poisson arrival rate of vehicles per entry lane (1/s).
+        pedestrians: (min, max) pedestrians per sequence.
+        cyclist_share: share of arriving road users that are two/three-wheelers.
+        parked_per_curb: (min, max) parked vehicles per curb segment.
+        clutter_per_corner: (min, max) poles and trees per corner.
+        ego_speed_mps: (min, max) desired speed of the ego car (m/s).
+        ego_start_m: (min, max) distance of the ego car before the stop line at the start (metres).
+        infra_corner_offset_m: the pole stands this far beyond the road corner, diagonally (metres);
+            larger values put it farther away from the ego route (less overlap).
+        signal_green_s: (min, max) green time per phase (seconds), yellow + all-red = 4 s.
+        warmup_s: traffic simulated before recording starts, so queues exist at t = 0 (seconds).
+        sim_dt_s: step of the traffic simulation (seconds); poses are interpolated in between.
+    """
+
+    sequences: int = 3
+    seconds: float = 6.0
+    frame_rate_hz: float = 10.0
+    seed: int = 0
+    split_fractions: tuple[float, float, float] = (0.6, 0.2, 0.2)
+    vehicle_lidar: LidarConfig = field(default_factory=_vehicle_lidar)
+    infrastructure_lidar: LidarConfig = field(default_factory=_infrastructure_lidar)
+    infra_phase_max_s: float = 0.06
+    calib_error_m: float = 1.0
+    calib_error_deg: float = 0.5
+    system_error_fraction: float = 0.7
+    system_error_noise_m: float = 0.1
+    localization_noise_m: float = 0.02
+    localization_noise_deg: float = 0.05
+    min_points: int = 5
+    lanes_per_direction: tuple[int, int] = (2, 3)
+    vehicle_rate_per_lane_hz: float = 0.12
+    pedestrians: tuple[int, int] = (6, 14)
+    cyclist_share: float = 0.15
+    parked_per_curb: tuple[int, int] = (0, 3)
+    clutter_per_corner: tuple[int, int] = (2, 5)
+    ego_speed_mps: tuple[float, float] = (5.0, 12.0)
+    ego_start_m: tuple[float, float] = (30.0, 60.0)
+    infra_corner_offset_m: float = 3.0
+    signal_green_s: tuple[float, float] = (12.0, 20.0)
+    warmup_s: float = 25.0
+    sim_dt_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ConfigError`` naming the field when a value is out of range."""
+        if self.sequences < 1:
+            raise ConfigError(f"sequences must be >= 1, got {self.sequences}")
+        if self.seconds <= 0 or self.frame_rate_hz <= 0:
+            raise ConfigError(f"seconds and frame_rate_hz must be > 0, got {self.seconds}, {self.frame_rate_hz}")
+        if len(self.split_fractions) != 3 or min(self.split_fractions) < 0 or sum(self.split_fractions) <= 0:
+            raise ConfigError(f"split_fractions must be 3 non-negative shares, got {self.split_fractions}")
+        if not 0 <= self.infra_phase_max_s < 1.0 / self.frame_rate_hz:
+            raise ConfigError(
+                f"infra_phase_max_s must be in [0, one frame period {1.0 / self.frame_rate_hz:.3f} s), "
+                f"got {self.infra_phase_max_s}"
+            )
+        for name in ("calib_error_m", "calib_error_deg", "system_error_noise_m", "localization_noise_m",
+                     "localization_noise_deg"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.system_error_fraction <= 1:
+            raise ConfigError(f"system_error_fraction must be in [0, 1], got {self.system_error_fraction}")
+        if self.min_points < 1:
+            raise ConfigError(f"min_points must be >= 1, got {self.min_points}")
+        lo, hi = self.lanes_per_direction
+        if not 1 <= lo <= hi <= 4:
+            raise ConfigError(f"lanes_per_direction must satisfy 1 <= min <= max <= 4, got {self.lanes_per_direction}")
+        if self.ego_speed_mps[0] <= 0 or self.ego_speed_mps[1] < self.ego_speed_mps[0]:
+            raise ConfigError(f"ego_speed_mps must be (min > 0, max >= min), got {self.ego_speed_mps}")
+        if self.sim_dt_s <= 0 or self.sim_dt_s > 0.2:
+            raise ConfigError(f"sim_dt_s must be in (0, 0.2], got {self.sim_dt_s}")
+        self.vehicle_lidar.validate("vehicle_lidar")
+        self.infrastructure_lidar.validate("infrastructure_lidar")
+
+    @property
+    def frames_per_sequence(self) -> int:
+        """Number of sweeps per side and sequence."""
+        return max(1, int(round(self.seconds * self.frame_rate_hz)))
+
+    def replace(self, **changes) -> SimConfig:
+        """A copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+PRESETS: tuple[str, ...] = ("demo", "benchmark", "sparse")
+
+
+def preset(name: str) -> SimConfig:
+    """The named preset.
+
+    - ``demo``: 3 sequences x 6 s at 10 Hz, simulated in well under 2 minutes on 2 cores.
+    - ``benchmark``: 20 sequences x 12 s (train / val / test 12 / 4 / 4), sized for CPU training of the
+      small model and its evaluation; under 20 minutes on 2 cores.
+    - ``sparse``: V2X-Sim-like: 5 Hz, the roadside unit set back from the corner with a narrower fan,
+      so that only part of the frames have useful cooperation.
+    """
+    match name:
+        case "demo":
+            return SimConfig(sequences=3, seconds=6.0)
+        case "benchmark":
+            return SimConfig(sequences=20, seconds=12.0, split_fractions=(0.6, 0.2, 0.2))
+        case "sparse":
+            infra = dataclasses.replace(_infrastructure_lidar(), azimuth_fov_deg=70.0, beams=40, max_range_m=100.0)
+            return SimConfig(
+                sequences=4, seconds=10.0, frame_rate_hz=5.0, infrastructure_lidar=infra,
+                infra_phase_max_s=0.06, infra_corner_offset_m=25.0, ego_start_m=(50.0, 80.0),
+            )
+        case _:
+            raise ConfigError(f"unknown simulator preset {name!r}; expected one of {', '.join(PRESETS)}")
