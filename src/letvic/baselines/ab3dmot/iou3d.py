@@ -99,21 +99,19 @@ def _convex_hull_area(points: np.ndarray) -> np.ndarray:
     """
     K = points.shape[1]
     x, y = points[..., 0], points[..., 1]
-    # cross[p, a, b] = x_a X x_b and dot[p, a, b] = x_a . x_b; the (i, j, k) terms below expand
-    # (x_j - x_i) X (x_k - x_i) and (x_j - x_i) . (x_k - x_i) without (P, K, K, K, 2) temporaries
+    # cross[p, a, b] = x_a X x_b; the (i, j, k) sum below expands (x_j - x_i) X (x_k - x_i)
+    # without (P, K, K, K, 2) temporaries
     cross = x[:, :, None] * y[:, None, :] - y[:, :, None] * x[:, None, :]  # (P, K, K)
-    dot = x[:, :, None] * x[:, None, :] + y[:, :, None] * y[:, None, :]
-    sq = np.einsum("pkk->pk", dot)  # |x_a|^2
     length = np.linalg.norm(points[:, None, :, :] - points[:, :, None, :], axis=-1)  # (P, i, j): |x_j - x_i|
     earlier = np.tril(np.ones((K, K), dtype=bool), k=-1)  # earlier[i, j]: j < i
     canonical = ~((length < _EPS) & earlier[None]).any(axis=2)  # (P, K): no earlier duplicate
-    safe = np.maximum(length, _EPS)
-    # signed distance of point k from the line i -> j, and its position along the edge (0 at i, 1 at j)
-    side = cross[:, None, :, :] + cross[:, :, :, None] + cross.transpose(0, 2, 1)[:, :, None, :]  # (P, i, j, k)
-    dist = side / safe[..., None]
-    along = (dot[:, None, :, :] - dot[:, :, :, None] - dot[:, :, None, :] + sq[:, :, None, None]) / (safe**2)[..., None]
-    on_line = np.abs(dist) <= _EPS
-    good_k = (dist > _EPS) | (on_line & (along >= -_EPS) & (along <= 1 + _EPS))
+    # side[p, i, j, k] = (x_j - x_i) X (x_k - x_i): > 0 when k is left of the line i -> j
+    side = cross[:, None, :, :] + cross[:, :, :, None] + cross.transpose(0, 2, 1)[:, :, None, :]
+    tol = (_EPS * np.maximum(length, _EPS))[..., None]  # a distance of _EPS from the line
+    # a point on the line lies on the segment when it is no further than |x_j - x_i| from both ends
+    edge_len = length[:, :, :, None] + _EPS
+    on_segment = (length[:, :, None, :] <= edge_len) & (length[:, None, :, :] <= edge_len)
+    good_k = (side > tol) | ((side >= -tol) & on_segment)
     is_edge = good_k.all(axis=-1) & (length >= _EPS) & canonical[:, :, None] & canonical[:, None, :]
     return 0.5 * (cross * is_edge).sum(axis=(1, 2))
 
