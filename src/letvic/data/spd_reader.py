@@ -62,8 +62,9 @@ class ReaderStats:
     """Counted warnings of a dataset (each file / entry counted once, however often it is read).
 
     Attributes:
-        missing_infrastructure_frames: cooperative entries whose (delayed) infrastructure frame is
-            not in the infrastructure data_info (or the entry names none).
+        missing_infrastructure_frames: distinct infrastructure frame ids that a cooperative entry
+            asks for (at the requested delay) but the infrastructure data_info does not list, plus
+            entries that name no infrastructure frame at all.
         latency_before_start: entries with no infrastructure frame because the delay reaches before
             the start of the sequence (DAIR: its valid range; LET-VIC: its first entry).
         missing_infrastructure_files: infrastructure frames listed but whose point cloud,
@@ -229,8 +230,8 @@ class SPDDataset:
             pairings = pair_sequence(sync, k, self.latency_convention, self._infra,
                                      known_sync.valid_ranges if known_sync else ())
             self._sequences[seq_id] = []
-            for (vid, _, sync_id, offset, label), pairing in zip(seq_rows, pairings):
-                self._count_pairing(pairing, vid)
+            for j, ((vid, _, sync_id, offset, label), pairing) in enumerate(zip(seq_rows, pairings)):
+                self._count_pairing(pairing, vid, self._wanted_frame(sync, j, k))
                 self._sequences[seq_id].append(len(self._entries))
                 self._entries.append(CooperativeEntry(vid, seq_id, sync_id, pairing.infrastructure_frame,
                                                       pairing.status, k, offset, label))
@@ -329,6 +330,12 @@ class SPDDataset:
             out.append((vid, seq, _frame_id(row["infrastructure_frame"]), offset, label))
         return out
 
+    def _wanted_frame(self, sync: list[str | None], j: int, k: int) -> str | None:
+        """The infrastructure frame id entry j asks for at delay k (for counting a missing one)."""
+        if self.latency_convention is LatencyConvention.LETVIC:
+            return sync[j - k] if j - k >= 0 else None
+        return None if sync[j] is None else f"{int(sync[j]) - k:0{len(sync[j])}d}"
+
     # ------------------------------------------------------------------ counted warnings
     def _count(self, kind: str, key: str, n: int = 1, message: str = "") -> None:
         if n <= 0 or (kind, key) in self._seen:
@@ -340,10 +347,11 @@ class SPDDataset:
             logger.warning("%s: %s (further cases are only counted in SPDDataset.stats.%s)",
                            self.root, message or kind.replace("_", " "), kind)
 
-    def _count_pairing(self, pairing: Pairing, vehicle_frame: str) -> None:
+    def _count_pairing(self, pairing: Pairing, vehicle_frame: str, wanted: str | None) -> None:
         if pairing.status is PairingStatus.MISSING_FRAME:
-            self._count("missing_infrastructure_frames", vehicle_frame,
-                        message=f"vehicle frame {vehicle_frame} has no infrastructure frame; using vehicle only")
+            self._count("missing_infrastructure_frames", wanted or f"veh:{vehicle_frame}",
+                        message=f"vehicle frame {vehicle_frame}: infrastructure frame {wanted or '(none)'} is not in "
+                                "the infrastructure data_info; using vehicle only")
         elif pairing.status is PairingStatus.BEFORE_START:
             self._count("latency_before_start", vehicle_frame,
                         message=f"vehicle frame {vehicle_frame}: the delayed infrastructure frame would precede "
@@ -420,7 +428,7 @@ class SPDDataset:
         """The infrastructure sweep ``frame_id``, or None (counted) when it or one of its files is missing."""
         rec = self._infra.get(frame_id)
         if rec is None:
-            self._count("missing_infrastructure_frames", f"inf:{frame_id}",
+            self._count("missing_infrastructure_frames", frame_id,
                         message=f"infrastructure frame {frame_id} is not in the infrastructure data_info")
             return None
         missing = [p for p in (rec.pointcloud, *rec.calib.values(), rec.label) if not p.is_file()]
