@@ -1,0 +1,119 @@
+"""VIC cross-attention: height anchors, projection and normalisation per side, infrastructure mask, Eq. 2."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from letvic.geometry.bev_grid import BEVGrid
+from letvic.models.attention_vic import (ProjectedSide, VICCrossAttention, height_anchor_points, inside_mask,
+                                         project_anchors)
+
+BEV = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 1.0)  # 16 x 16 queries
+VEH = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 0.5)
+INF = BEVGrid.from_range((0.0, -8.0, -5.0, 16.0, 8.0, 3.0), 0.5)
+C, LEVELS = 8, 2
+
+
+def transform(yaw=0.0, tx=0.0, ty=0.0, tz=0.0):
+    T = torch.eye(4, dtype=torch.float64)
+    T[0, 0], T[0, 1], T[1, 0], T[1, 1] = math.cos(yaw), -math.sin(yaw), math.sin(yaw), math.cos(yaw)
+    T[:3, 3] = torch.tensor([tx, ty, tz], dtype=torch.float64)
+    return T.unsqueeze(0)
+
+
+def side(grid, T, gen, b=1, valid=None):
+    h, w = grid.shape
+    shapes = torch.tensor([[h, w], [h // 2, w // 2]])
+    s = int((shapes[:, 0] * shapes[:, 1]).sum())
+    value = torch.randn(b, s, C, generator=gen)
+    anchors = height_anchor_points(BEV, 2)
+    return ProjectedSide(value=value, spatial_shapes=shapes, ref_xy=project_anchors(anchors, T.expand(b, 4, 4)),
+                         grid=grid, valid=torch.ones(b, dtype=torch.bool) if valid is None else valid)
+
+
+def module(seed=0):
+    torch.manual_seed(seed)
+    vic = VICCrossAttention(C, 2, LEVELS, 4, 2).eval()
+    with torch.no_grad():  # non-trivial offsets and weights
+        vic.sampling_offsets.weight.normal_(std=0.3)
+        vic.attention_weights.weight.normal_(std=0.3)
+    return vic
+
+
+def test_height_anchors_and_projection():
+    a = height_anchor_points(BEV, 4)
+    assert a.shape == (256, 4, 3)
+    torch.testing.assert_close(a[0, :, 2], torch.tensor([-4.0, -2.0, 0.0, 2.0], dtype=torch.float64))
+    assert a[0, 0, :2].tolist() == [-7.5, -7.5] and a[1, 0, :2].tolist() == [-6.5, -7.5]  # row-major, col = x
+    T = transform(0.3, 5.0, -2.0, 1.0)
+    xy = project_anchors(a, T)
+    p = torch.cat([a[17, 3], torch.ones(1, dtype=torch.float64)])
+    torch.testing.assert_close(xy[0, 17, 3], (T[0] @ p)[:2].float())
+
+
+def test_normalisation_uses_each_sides_own_range():
+    gen = torch.Generator().manual_seed(0)
+    s = side(INF, transform(0.0, 10.0, 0.0), gen)  # vehicle x -> inf x + 10
+    uv = s.normalise(None)
+    x, y = -7.5 + 10.0, -7.5
+    torch.testing.assert_close(uv[0, 0, 0], torch.tensor([(x - 0.0) / 16.0, (y + 8.0) / 16.0]))
+    off = torch.tensor([0.8, -0.4]).expand(1, 256, 2)
+    torch.testing.assert_close(s.normalise(off) - uv, torch.tensor([0.8 / 16, -0.4 / 16]).expand_as(uv))
+
+
+def test_inside_mask():
+    uv = torch.tensor([[[[0.5, 0.5], [1.2, 0.5]], [[1.1, 0.5], [-0.1, 0.5]], [[0.0, 0.5], [0.99, 1.0]]]])
+    assert inside_mask(uv).tolist() == [[True, False, False]]
+
+
+def test_shapes_and_eq2_normalisation():
+    gen = torch.Generator().manual_seed(1)
+    vic = module()
+    veh = side(VEH, transform(), gen, b=2)
+    inf = side(INF, transform(0.1, 4.0, 1.0), gen, b=2)  # half of the BEV is seen by the infrastructure
+    q = torch.randn(2, 256, C, generator=gen)
+    pos = torch.randn(1, 256, C, generator=gen)
+    both = vic(q, pos, [veh, inf])
+    assert both.shape == q.shape
+    # per-side results: each side alone in the vehicle slot (mask 1 everywhere); invert output_proj + residual
+    def raw(sides):
+        out = vic(q, pos, sides) - q
+        return torch.linalg.solve(vic.output_proj.weight, (out - vic.output_proj.bias).transpose(1, 2)).transpose(1, 2)
+    r_veh, r_inf, r_both = raw([veh]), raw([inf]), raw([veh, inf])
+    mask = inside_mask(inf.normalise(None)).unsqueeze(-1)
+    assert 0.2 < mask.float().mean() < 0.8
+    expected = torch.where(mask, (r_veh + r_inf) / 2, r_veh)
+    torch.testing.assert_close(r_both, expected, atol=1e-4, rtol=1e-4)
+
+
+def test_infrastructure_out_of_range_or_absent_equals_vehicle_only():
+    gen = torch.Generator().manual_seed(2)
+    vic = module()
+    veh = side(VEH, transform(), gen, b=2)
+    far = side(INF, transform(0.0, 500.0, 0.0), gen, b=2)
+    near_absent = side(INF, transform(), gen, b=2, valid=torch.tensor([False, False]))
+    q = torch.randn(2, 256, C, generator=gen)
+    pos = torch.zeros(1, 256, C)
+    alone = vic(q, pos, [veh])
+    assert torch.equal(vic(q, pos, [veh, far]), alone)
+    assert torch.equal(vic(q, pos, [veh, near_absent]), alone)
+    # absent for one sample only: that sample equals vehicle-only, the other does not
+    mixed = side(INF, transform(), gen, b=2, valid=torch.tensor([True, False]))
+    out = vic(q, pos, [veh, mixed])
+    torch.testing.assert_close(out[1], alone[1])
+    assert not torch.allclose(out[0], alone[0])
+
+
+def test_gradients_flow_to_both_sides():
+    gen = torch.Generator().manual_seed(3)
+    vic = module()
+    vic.train()
+    veh, inf = side(VEH, transform(), gen), side(INF, transform(), gen)
+    veh.value.requires_grad_(True)
+    inf.value.requires_grad_(True)
+    q = torch.randn(1, 256, C, generator=gen, requires_grad=True)
+    vic(q, torch.zeros(1, 256, C), [veh, inf]).square().mean().backward()
+    assert veh.value.grad.abs().sum() > 0 and inf.value.grad.abs().sum() > 0 and q.grad.abs().sum() > 0
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in vic.parameters())
