@@ -14,6 +14,7 @@ import sys
 #: subcommand -> (module, one-line help). The table is the whole list: no discovery, no registry.
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("letvic.commands.inspect", "summarise a V2X-Seq-SPD root and sanity-check its calibration"),
+    "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
 }
 
 

@@ -73,8 +73,19 @@ def test_empty_results_give_zero_not_a_crash(scenes):
     gt = build_ground_truth(scene.frames)
     m = evaluate_detection(gt, Results(ResultKind.DETECTION))
     assert m.mAP == 0.0
+    assert m.per_class["car"].num_gt == 3
     assert m.per_class["car"].ate == 1.0
     assert m.frames_without_results == 3
+
+
+def test_class_without_gt_scores_zero_ap(scenes):
+    """The devkit's rule: a class absent from the GT gets AP 0 (not NaN), and counts in mAP."""
+    scene = scenes.Scene("0001", 2, [scenes.Track("1", "car", {0: (5.0, 0.0), 1: (6.0, 0.0)})])
+    gt = build_ground_truth(scene.frames)
+    m = evaluate_detection(gt, results_from_predictions(scenes.predict(scene), "detection"),
+                           classes=("car", "bicycle"))
+    assert m.per_class["car"].ap == pytest.approx(1.0)
+    assert m.per_class["bicycle"].ap == 0.0 and m.mAP == pytest.approx(0.5)
 
 
 def test_missing_frame_counts_as_no_detections(scenes):

@@ -202,20 +202,34 @@ class Results:
         return Results(ResultKind.DETECTION, samples, self.meta)
 
 
-def results_from_predictions(predictions: Iterable[FramePredictions], kind: ResultKind | str) -> Results:
+def results_from_predictions(
+    predictions: Iterable[FramePredictions], kind: ResultKind | str, protocol: EvalProtocol = SPD_NUSCENES_V1
+) -> Results:
     """Collect per-frame predictions (vehicle LiDAR) into world-frame :class:`Results`.
 
+    The tracking format holds the protocol's tracking classes only: boxes of other classes (traffic
+    cones) are left out of tracking results; write detection results to score them.
+
     Raises:
-        ValueError: two predictions for the same frame, or a tracking result without track ids.
+        ValueError: two predictions for the same frame, a class outside the protocol, or a
+            tracking box without a track id.
     """
     kind = ResultKind.parse(kind)
+    known = set(protocol.detection_classes)
+    keep_classes = set(protocol.classes(kind.value))
     samples: dict[str, SampleBoxes] = {}
     for pred in predictions:
         if pred.frame_id in samples:
             raise ValueError(f"two predictions for frame {pred.frame_id}")
-        if kind is ResultKind.TRACKING and len(pred.boxes) and any(t == "" for t in pred.track_id):
+        unknown = sorted({str(c) for c in pred.class_name} - known)
+        if unknown:
+            raise ValueError(f"frame {pred.frame_id}: classes {unknown} are not {protocol.name} classes "
+                             f"{list(protocol.detection_classes)}")
+        sample = pred.to_world()
+        sample = sample.select(np.array([c in keep_classes for c in sample.class_name], dtype=bool))
+        if kind is ResultKind.TRACKING and any(t == "" for t in sample.track_id):
             raise ValueError(f"frame {pred.frame_id}: tracking results need a track id for every box")
-        samples[pred.frame_id] = pred.to_world()
+        samples[pred.frame_id] = sample
     return Results(kind, samples)
 
 
