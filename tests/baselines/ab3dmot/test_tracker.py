@@ -198,3 +198,13 @@ def test_structures_validate_lengths():
     with pytest.raises(ValueError):
         TrackedObjects(b, ["car"], [0.5], [1, 2])
     assert len(Detections.empty()) == 0 and len(TrackedObjects.empty("world")) == 0
+
+
+def test_detections_from_class_indices():
+    b = Boxes3D([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]], [CAR, CAR], [0.0, 0.0])
+    d = Detections.from_class_indices(b, [0, 1], [0.9, 0.4])
+    assert d.class_names.tolist() == ["car", "pedestrian"]
+    d = Detections.from_class_indices(b, [1, 0], [0.9, 0.4], classes=("truck", "van"))
+    assert d.class_names.tolist() == ["van", "truck"]
+    with pytest.raises(ValueError, match="outside"):
+        Detections.from_class_indices(b, [0, 4], [0.9, 0.4])

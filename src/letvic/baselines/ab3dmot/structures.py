@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from letvic.data.classes import ClassMapping
 from letvic.geometry.boxes import Boxes3D
 
 
@@ -52,6 +53,26 @@ class Detections:
     @classmethod
     def empty(cls, frame: str = "vehicle_lidar") -> Detections:
         return cls(Boxes3D.empty(frame), np.zeros(0, dtype=object), np.zeros(0))
+
+    @classmethod
+    def from_class_indices(
+        cls, boxes: Boxes3D, labels: np.ndarray, scores: np.ndarray, classes: tuple[str, ...] | None = None
+    ) -> Detections:
+        """Detections from integer class labels (as detectors output them).
+
+        Args:
+            boxes: N boxes. labels: (N,) int indices into ``classes``. scores: (N,) confidences.
+            classes: the ordered class list (default: ``ClassMapping().classes``, LET-VIC's four).
+
+        Raises:
+            ValueError: if a label is outside ``classes``.
+        """
+        names = ClassMapping().classes if classes is None else tuple(classes)
+        idx = np.asarray(labels, dtype=np.int64).reshape(-1)
+        bad = idx[(idx < 0) | (idx >= len(names))]
+        if bad.size:
+            raise ValueError(f"class labels {sorted(set(bad.tolist()))} are outside classes {names}")
+        return cls(boxes, np.array([names[i] for i in idx], dtype=object), scores)
 
     def __len__(self) -> int:
         return len(self.boxes)
