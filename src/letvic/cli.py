@@ -15,6 +15,8 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("letvic.commands.inspect", "summarise a V2X-Seq-SPD root and sanity-check its calibration"),
     "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
+    "simulate": ("letvic.commands.simulate", "simulate a cooperative LiDAR dataset and write it as V2X-Seq-SPD"),
+    "show": ("letvic.commands.show", "draw a bird's-eye view of one cooperative frame to a PNG"),
 }
 
 

@@ -227,7 +227,7 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
     trunc = np.zeros(n_box, dtype=bool)
     max_r = cfg.max_range_m
 
-    def update(rows, cols, t, cos, oid):
+    def update(rows, cols, t, oid):
         for r0, r1 in rows:
             for c0, c1 in cols:
                 sl = (slice(r0, r1), slice(c0, c1))
@@ -256,7 +256,7 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
             count[0] += int(np.count_nonzero(t < max_r))
             return t, cos
 
-        update(rows, cols, t_box, None, i)
+        update(rows, cols, t_box, i)
         unocc[i] = count[0]
 
     for j in range(len(cyl_xy)):
@@ -270,7 +270,7 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
         def t_cyl(sl, cxy=cxy, r=r, z0=float(cyl_z0[j]), z1=float(cyl_z1[j])):
             return _hit_cylinder(dirs[sl], cxy, r, z0, z1)
 
-        update(rows, cols, t_cyl, None, n_box + j)
+        update(rows, cols, t_cyl, n_box + j)
 
     keep = (depth < max_r) & (rng.random((B, A)) >= cfg.dropout)
     rng_noise = rng.standard_normal((B, A)) * cfg.range_noise_m

@@ -1,0 +1,69 @@
+"""Simulate a cooperative LiDAR dataset (vehicle + roadside unit at an urban intersection) and write it as
+V2X-Seq-SPD: point clouds, per-side and cooperative labels, calibrations with a planted calibration error,
+and the split file. Prints a closing summary (objects and points per frame, the share of cooperative ground
+truth seen only by the infrastructure or only by the vehicle).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.sim.config import PRESETS
+
+    parser.add_argument("out", help="output dataset root (created)")
+    parser.add_argument("--preset", choices=PRESETS, default="demo",
+                        help="demo: 3 x 6 s (quick); benchmark: 20 x 12 s (CPU training); sparse: 5 Hz, less overlap")
+    parser.add_argument("--sequences", type=int, default=None, metavar="N", help="number of sequences")
+    parser.add_argument("--seconds", type=float, default=None, metavar="T", help="length of each sequence (s)")
+    parser.add_argument("--seed", type=int, default=None, metavar="S", help="master seed (default 0)")
+    parser.add_argument("--frame-rate", type=float, default=None, metavar="HZ", help="sweep rate of both sensors")
+    parser.add_argument("--calib-error-m", type=float, default=None, metavar="X",
+                        help="scale of the per-sequence translation error of virtuallidar_to_world (m; 0 = none)")
+    parser.add_argument("--calib-error-deg", type=float, default=None, metavar="Y",
+                        help="largest per-sequence yaw error of virtuallidar_to_world (degrees; 0 = none)")
+    parser.add_argument("--system-error-fraction", type=float, default=None, metavar="F",
+                        help="share of the error that system_error_offset corrects (0-1)")
+    parser.add_argument("--localization-noise-m", type=float, default=None, metavar="M",
+                        help="per-frame noise of the written ego pose (m)")
+    parser.add_argument("--phase-max-ms", type=float, default=None, metavar="MS",
+                        help="largest infrastructure clock phase (ms, default 60)")
+    parser.add_argument("--min-points", type=int, default=None, metavar="N", help="points needed for a label")
+    parser.add_argument("--vehicle-beams", type=int, default=None, metavar="B", help="vehicle LiDAR beams")
+    parser.add_argument("--infra-beams", type=int, default=None, metavar="B", help="infrastructure LiDAR beams")
+    parser.add_argument("--pcd-encoding", choices=("binary", "binary_compressed", "ascii"), default="binary")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args: argparse.Namespace):
+    """The SimConfig of a parsed command line: the preset with the given flags overridden."""
+    import dataclasses
+
+    from letvic.sim.config import preset
+
+    cfg = preset(args.preset)
+    changes = {}
+    for flag, name in (("sequences", "sequences"), ("seconds", "seconds"), ("seed", "seed"),
+                       ("frame_rate", "frame_rate_hz"), ("calib_error_m", "calib_error_m"),
+                       ("calib_error_deg", "calib_error_deg"), ("system_error_fraction", "system_error_fraction"),
+                       ("localization_noise_m", "localization_noise_m"), ("min_points", "min_points")):
+        value = getattr(args, flag)
+        if value is not None:
+            changes[name] = value
+    if args.phase_max_ms is not None:
+        changes["infra_phase_max_s"] = args.phase_max_ms / 1000.0
+    if args.vehicle_beams is not None:
+        changes["vehicle_lidar"] = dataclasses.replace(cfg.vehicle_lidar, beams=args.vehicle_beams)
+    if args.infra_beams is not None:
+        changes["infrastructure_lidar"] = dataclasses.replace(cfg.infrastructure_lidar, beams=args.infra_beams)
+    return cfg.replace(**changes) if changes else cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    from letvic.sim.simulate import simulate
+
+    config = config_from_args(args)
+    summary = simulate(args.out, config, progress=not args.no_progress, pcd_encoding=args.pcd_encoding)
+    print(summary.format())
+    return 0

@@ -1,0 +1,1 @@
+"""Bird's-eye-view drawings of cooperative frames: point clouds, ground truth, predictions, tracks."""
