@@ -87,7 +87,8 @@ class BEVEncoderConfig:
         embed_dims: channel width C of BEV queries and of the FPN levels it reads.
         num_layers, num_heads, ffn_dims, dropout: transformer sizes.
         tsa_points: sampling points per head in temporal self-attention (1 level, queue of 2).
-        cross_points: sampling points per head, level and height anchor in VIC cross-attention.
+        cross_points: sampling points per head and level in VIC cross-attention, split evenly over the
+            height anchors (BEVFormer's convention: 8 points / 4 anchors; must be a multiple of them).
         height_anchors: reference heights per BEV query, evenly between z_min and z_max of bev_range.
         cec: calibration error compensation mode.
         query_chunk: BEV queries per chunk in the memory-bounded deformable attention.
