@@ -74,8 +74,9 @@ def main() -> None:
     for dets in frames:
         reported += len(tracker.step(dets, pose))
     elapsed = time.perf_counter() - t0
-    ids = tracker._next_id - 1
-    print(f"AB3DMOT: {args.objects} objects, {args.frames} frames, {sum(map(len, frames)) / len(frames):.1f} detections/frame")
+    ids = tracker.num_tracks_started
+    per_frame = sum(map(len, frames)) / len(frames)
+    print(f"AB3DMOT: {args.objects} objects, {args.frames} frames, {per_frame:.1f} detections/frame")
     print(f"  tracker: {args.frames / elapsed:.1f} frames/s ({1000 * elapsed / args.frames:.2f} ms/frame)")
     print(f"  tracks started: {ids} (ideal {args.objects}), reported boxes/frame: {reported / args.frames:.1f}")
 

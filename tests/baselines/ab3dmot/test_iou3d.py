@@ -81,7 +81,8 @@ def test_nested_boxes():
 
 def test_rotated_boxes():
     square = Boxes3D([[0.0, 0.0, 0.0]], [[2.0, 2.0, 1.0]], [0.0])
-    turned = Boxes3D([[0.0, 0.0, 0.0]] * 3, [[2.0, 2.0, 1.0], [2.0, 2.0, 1.0], [4.0, 1.0, 1.0]], [np.pi / 2, np.pi / 4, 0.7])
+    sizes = [[2.0, 2.0, 1.0], [2.0, 2.0, 1.0], [4.0, 1.0, 1.0]]
+    turned = Boxes3D([[0.0, 0.0, 0.0]] * 3, sizes, [np.pi / 2, np.pi / 4, 0.7])
     iou_ref, giou_ref = reference(square, turned)
     assert iou_3d(square, turned)[0, 0] == pytest.approx(1.0)  # a square turned 90 degrees is itself
     # square and the same square at 45 degrees: octagon of area 8 (sqrt 2 - 1), union 8 - that

@@ -138,6 +138,19 @@ def test_world_frame_needs_a_pose():
     assert out.boxes.frame == "world"
 
 
+def test_empty_frames_need_no_frame_name_or_pose():
+    tracker = AB3DMOT(AB3DMOTConfig(tracking_frame=TrackingFrame.WORLD))
+    assert len(tracker.step(Detections.empty("vehicle_lidar"))) == 0  # no pose needed: nothing to move
+    sensor = AB3DMOT()
+    boxes = [[0.0, 0.0, 0.0]]
+    for k in range(3):
+        sensor.step(dets(boxes, [0.0], frame="infrastructure_lidar"))
+    out = sensor.step(Detections.empty())  # default frame name "vehicle_lidar": not a frame change
+    assert len(out) == 0 and out.boxes.frame == "infrastructure_lidar"
+    assert sensor.step(dets(boxes, [0.0], frame="infrastructure_lidar")).track_ids.tolist() == [1]
+    assert sensor.num_tracks_started == 1
+
+
 def test_sensor_frame_refuses_changing_frames():
     tracker = AB3DMOT()
     tracker.step(dets([[0.0, 0.0, 0.0]], [0.0]))

@@ -66,7 +66,9 @@ class ClassTrackingParams:
 
     def __post_init__(self) -> None:
         if not isinstance(self.matcher, Matcher):
-            raise ConfigError(f"ClassTrackingParams.matcher must be one of {[m.value for m in Matcher]}, got {self.matcher!r}")
+            raise ConfigError(
+                f"ClassTrackingParams.matcher must be one of {[m.value for m in Matcher]}, got {self.matcher!r}"
+            )
         if not isinstance(self.metric, AffinityMetric):
             raise ConfigError(
                 f"ClassTrackingParams.metric must be one of {[m.value for m in AffinityMetric]}, got {self.metric!r}"
@@ -199,8 +201,18 @@ class AB3DMOT:
         """All live tracks (reported or not), in birth order."""
         return tuple(self._tracks)
 
+    @property
+    def num_tracks_started(self) -> int:
+        """How many tracks were born since the last reset (reported or not)."""
+        return self._next_id - 1
+
     def _to_tracking_frame(self, detections: Detections, T_world_from_sensor: np.ndarray | None) -> Detections:
-        if self.config.tracking_frame is TrackingFrame.WORLD and detections.boxes.frame != "world":
+        world = self.config.tracking_frame is TrackingFrame.WORLD
+        if len(detections) == 0:  # nothing to move: any frame name and no pose will do
+            frame = "world" if world else (self._frame or detections.boxes.frame)
+            self._frame = frame
+            return Detections.empty(frame)
+        if world and detections.boxes.frame != "world":
             if T_world_from_sensor is None:
                 raise ValueError(
                     f"world-frame tracking needs T_world_from_sensor for detections in {detections.boxes.frame!r}"
@@ -223,10 +235,10 @@ class AB3DMOT:
 
         Args:
             detections: this frame's detections (any frame; all frames of a run in the same one for
-                SENSOR tracking).
+                SENSOR tracking; an empty set may name any frame).
             T_world_from_sensor: (4, 4) pose of the detections' frame in the world at this frame;
-                required for WORLD tracking (unless the detections are already in "world"), ignored
-                for SENSOR tracking.
+                required for WORLD tracking (unless the detections are already in "world" or there
+                are none), ignored for SENSOR tracking.
 
         Returns:
             the confirmed tracks of this frame, sorted by track id, in the tracking frame.
