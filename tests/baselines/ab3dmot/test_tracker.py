@@ -221,3 +221,23 @@ def test_detections_from_class_indices():
     assert d.class_names.tolist() == ["van", "truck"]
     with pytest.raises(ValueError, match="outside"):
         Detections.from_class_indices(b, [0, 4], [0.9, 0.4])
+
+
+def test_random_streams_keep_invariants():
+    rng = np.random.default_rng(11)
+    names = np.array(["car", "pedestrian", "bicycle"])
+    for _ in range(5):
+        tracker = AB3DMOT()
+        class_of_id = {}
+        for _k in range(12):
+            n = int(rng.integers(0, 8))
+            centers = rng.uniform(-8, 8, (n, 3))
+            cls = names[rng.integers(0, 3, n)].tolist()
+            out = tracker.step(dets(centers, rng.uniform(-np.pi, np.pi, n), names=cls, scores=rng.uniform(0, 1, n)))
+            ids = out.track_ids.tolist()
+            assert ids == sorted(set(ids))  # unique and sorted
+            assert len(out) <= n  # only tracks matched in this frame are reported
+            for tid, name in zip(ids, out.class_names):
+                assert class_of_id.setdefault(tid, name) == name  # an id never changes class
+            assert all(t.time_since_update < 4 for t in tracker.tracks)  # max_age is at most 4
+            assert tracker.num_tracks_started >= len(tracker.tracks)
