@@ -87,3 +87,28 @@ def test_write_read_round_trip(tmp_path, kind):
     body = raw["transform"] if kind is CalibKind.LIDAR_TO_NOVATEL else raw
     assert body["translation"] == [[1.5], [-2.0], [0.25]]  # SPD's nested layout
     np.testing.assert_allclose(read_calibration(tmp_path / "rt.json", kind), T, atol=1e-12)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from letvic.geometry.transforms import make_transform, rotation_z  # noqa: E402
+
+_finite = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(yaw=st.floats(-np.pi, np.pi), tilt=st.floats(-0.1, 0.1), t=st.tuples(_finite, _finite, _finite),
+       kind=st.sampled_from(list(CalibKind)), flat=st.booleans())
+def test_round_trip_property(tmp_path_factory, yaw, tilt, t, kind, flat):
+    c, s = np.cos(tilt), np.sin(tilt)
+    R = rotation_z(yaw) @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    T = make_transform(R, t)
+    path = tmp_path_factory.mktemp("calib") / "c.json"
+    write_calibration(path, T, kind)
+    if flat:  # the same file with a flat translation
+        raw = json.loads(path.read_text())
+        body = raw["transform"] if kind.wrapped else raw
+        body["translation"] = [v[0] for v in body["translation"]]
+        path.write_text(json.dumps(raw))
+    np.testing.assert_allclose(read_calibration(path, kind), T, atol=1e-9)
