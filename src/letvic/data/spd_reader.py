@@ -219,8 +219,11 @@ class SPDDataset:
         rows = self._read_cooperative(self._sequence_filter(split, split_file))
         self._entries: list[CooperativeEntry] = []
         self._sequences: dict[str, list[int]] = {}
-        for seq_id in sorted({r[1] for r in rows}):
-            seq_rows = sorted((r for r in rows if r[1] == seq_id), key=lambda r: self._vehicle[r[0]].timestamp)
+        by_sequence: dict[str, list] = {}
+        for r in rows:
+            by_sequence.setdefault(r[1], []).append(r)
+        for seq_id in sorted(by_sequence):
+            seq_rows = sorted(by_sequence[seq_id], key=lambda r: self._vehicle[r[0]].timestamp)
             if latency_ms is not None:
                 k = frames_from_ms(latency_ms, [self._vehicle[r[0]].timestamp for r in seq_rows])
             else:
