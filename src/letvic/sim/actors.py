@@ -217,6 +217,8 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
     s_now = np.full(cap, np.nan)
     v_now = np.zeros(cap)
     ego_uid = -1
+    committed = np.zeros(0, dtype=bool)
+    was_green = [signal.is_green(times[0], d) for d in range(4)]
 
     def spawn(pi: int, spd_type: str, s: float, v: float, desired: float) -> int:
         nonlocal s_hist, s_now, v_now
@@ -271,15 +273,22 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
         length = np.array([z[0] for z in sizes]) if n else np.zeros(0)
         gap_m, leader = _leader_gaps(attrs, pidx, s, length, alive)
         lead_v = np.where(leader >= 0, v[np.maximum(leader, 0)], v)
-        # red stop lines act as standing leaders for actors that have not reached them
+        # red stop lines act as standing leaders for actors that have not reached them; when the light
+        # turns, an actor too close to stop (more than 4 m/s^2 needed) is committed and goes through
+        if len(committed) < n:
+            committed = np.concatenate([committed, np.zeros(n - len(committed), dtype=bool)])
         for d in range(4):
-            if signal.is_green(t, d):
+            green = signal.is_green(t, d)
+            mine = attrs.entry_dir[pidx] == d
+            if green:
+                committed[:n][mine] = False
+                was_green[d] = True
                 continue
-            stop = np.where(attrs.entry_dir[pidx] == d, attrs.stop_s[pidx], np.inf)
-            front = s + length / 2
-            dist = stop - front
-            brakeable = dist > (v ** 2) / (2 * 4.0) - 0.5
-            g = np.where((dist > -0.5) & brakeable, dist, np.inf)
+            dist = np.where(mine, attrs.stop_s[pidx], np.inf) - (s + length / 2)
+            if was_green[d]:
+                committed[:n] |= mine & alive & (dist <= v ** 2 / (2 * 4.0)) & (dist > -0.5)
+                was_green[d] = False
+            g = np.where((dist > -0.5) & ~committed[:n], dist, np.inf)
             upd = g < gap_m
             gap_m = np.where(upd, g, gap_m)
             lead_v = np.where(upd, 0.0, lead_v)
@@ -290,6 +299,9 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
         v_new = np.maximum(v + acc * dt, 0.0)
         s_new = s + 0.5 * (v + v_new) * dt
         done = alive & (s_new > attrs.length[pidx] - 1.0)
+        if 0 <= ego_uid < n and done[ego_uid]:  # the ego car never leaves: it stops at the end of its path
+            done[ego_uid] = False
+            s_new[ego_uid], v_new[ego_uid] = attrs.length[pidx[ego_uid]] - 1.0, 0.0
         s_new[done] = np.nan
         s_now[:n] = np.where(alive, s_new, np.nan)
         v_now[:n] = np.where(alive, v_new, 0.0)

@@ -21,6 +21,8 @@ PARKING_STRIP_M = 2.5
 SIDEWALK_M = 4.0
 CROSSWALK_M = 4.0
 ROAD_LENGTH_M = 130.0
+#: exit lanes run this far beyond the centre, so that the ego car stays on its path for long sequences
+EXIT_LENGTH_M = 260.0
 #: directions of travel: 0 = +x (eastbound), 1 = +y, 2 = -x, 3 = -y; heading = direction * 90 degrees.
 DIRECTIONS = (0, 1, 2, 3)
 
@@ -188,7 +190,7 @@ def _build_paths(lanes: tuple[int, int], half_width: tuple[float, float]) -> lis
             # straight
             p_exit = _lane_point(d, stop[d], off)
             mid = _line(p_stop, p_exit)
-            end = _line(p_exit, _lane_point(d, ROAD_LENGTH_M, off))
+            end = _line(p_exit, _lane_point(d, EXIT_LENGTH_M, off))
             xy = np.concatenate([entry, mid[1:], end[1:]])
             paths.append(Path.from_vertices(xy, entry=(d, lane), exit=(d, lane), stop_s=stop_s,
                                             exit_s=stop_s + float(np.linalg.norm(p_exit - p_stop))))
@@ -203,7 +205,7 @@ def _build_paths(lanes: tuple[int, int], half_width: tuple[float, float]) -> lis
                 q = _lane_point(d2, stop[d2] * 0.6, off2)
                 k = 0.55 * np.linalg.norm(q - p_stop)
                 curve = _bezier(p_stop, p_stop + k * _unit(h), q - k * _unit(h2), q)
-                end2 = _line(q, _lane_point(d2, ROAD_LENGTH_M, off2))
+                end2 = _line(q, _lane_point(d2, EXIT_LENGTH_M, off2))
                 xy = np.concatenate([entry, curve[1:], end2[1:]])
                 arc = float(np.sum(np.linalg.norm(np.diff(curve, axis=0), axis=1)))
                 paths.append(Path.from_vertices(xy, entry=(d, lane), exit=(d2, lane2), stop_s=stop_s,

@@ -117,7 +117,7 @@ def draw_bev(ax, vehicle_points: np.ndarray, infrastructure_points: np.ndarray |
             _draw_boxes(ax, predictions, [_track_colour(t) for t in prediction_track_ids], "-", 0.9)
             for i, t in enumerate(prediction_track_ids):
                 ax.text(predictions.center[i, 0], predictions.center[i, 1], str(t), fontsize=5,
-                        color=_track_colour(t))
+                        color=_track_colour(t), clip_on=True)
     ax.plot(0, 0, marker="s", color="black", markersize=5)  # the ego LiDAR
     ax.set_xlim(-extent_m, extent_m)
     ax.set_ylim(-extent_m, extent_m)
