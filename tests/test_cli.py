@@ -39,6 +39,10 @@ def test_inspect_latency_and_split(capsys):
     assert out["pairs"] == 4 and out["latency_convention"] == "dair"
     assert [f["infrastructure_frame"] for f in out["frames"]] == [None, None, "000500", "000501"]
     assert out["frames"][2]["latency_s"] == pytest.approx(0.24, abs=1e-6)
+    # the calibration check always compares the synchronous frames, whatever the latency
+    assert main(["inspect", FIXTURE, "--json", "--split", "train"]) == 0
+    sync = json.loads(capsys.readouterr().out)
+    assert out["calibration"] == sync["calibration"] and sync["calibration"]["matched_objects"] > 0
 
 
 def test_inspect_table(capsys):
