@@ -1,0 +1,93 @@
+"""Training clips: windows of L consecutive cooperative frames, with latency and augmentation per clip.
+
+Every window of ``length`` consecutive entries of a sequence is one sample (stride ``stride``). The
+infrastructure delay of a clip is drawn from ``latency_frames`` (the release's "robust training"
+union of k = 0..3) or fixed when the tuple has one value; one reader per latency value shares the
+pairing logic of :class:`letvic.data.spd_reader.SPDDataset`. Randomness (latency, augmentation) is a
+pure function of (seed, epoch, index), so a resumed run sees exactly the same clips.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch.utils.data
+
+from letvic.data.classes import ClassMapping
+from letvic.data.latency import LatencyConvention
+from letvic.data.spd_reader import SPDDataset
+from letvic.data.structures import Clip
+from letvic.engine.augment import AugmentConfig, augment_clip
+from letvic.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ClipConfig:
+    """Attributes:
+    length: frames per clip (the release trains on 5; 3 is cheaper).
+    stride: step between clip starts within a sequence.
+    latency_frames: the set the clip's delay k is drawn from (uniformly).
+    latency_convention: pairing convention of the delayed infrastructure frame.
+    augment: global per-clip augmentation (``AugmentConfig.off()`` for validation).
+    """
+
+    length: int = 3
+    stride: int = 1
+    latency_frames: tuple[int, ...] = (0, 1, 2, 3)
+    latency_convention: LatencyConvention = LatencyConvention.LETVIC
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def __post_init__(self) -> None:
+        if self.length < 1 or self.stride < 1:
+            raise ConfigError(f"clip length and stride must be >= 1, got {self.length}, {self.stride}")
+        if not self.latency_frames or min(self.latency_frames) < 0:
+            raise ConfigError(f"latency_frames must be a non-empty set of k >= 0, got {self.latency_frames}")
+
+
+class ClipDataset(torch.utils.data.Dataset):
+    """Clips of an SPD root's split, as a map-style dataset of :class:`Clip` (numpy, not yet tensors).
+
+    Args:
+        root: SPD root. split: "train" / "val" / "test" / None.
+        config: clip length, latency set, augmentation.
+        class_mapping: SPD type -> class.
+        seed: base seed of the per-clip randomness.
+    """
+
+    def __init__(self, root: str | Path, split: str | None, config: ClipConfig = ClipConfig(),
+                 class_mapping: ClassMapping = ClassMapping(), seed: int = 0) -> None:
+        self.config = config
+        self.seed = seed
+        self.epoch = 0
+        self.readers = {
+            k: SPDDataset(root, split=split, latency_frames=k, latency_convention=config.latency_convention,
+                          class_mapping=class_mapping)
+            for k in sorted(set(config.latency_frames))
+        }
+        base = next(iter(self.readers.values()))
+        self.windows: list[tuple[str, int]] = [
+            (seq, start)
+            for seq, idx in sorted(base.sequences().items())
+            for start in range(0, len(idx) - config.length + 1, config.stride)
+        ]
+
+    def set_epoch(self, epoch: int) -> None:
+        """Change the epoch (re-draws latency and augmentation deterministically)."""
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, index: int) -> Clip:
+        seq, start = self.windows[index]
+        rng = np.random.default_rng([self.seed, self.epoch, index])
+        k = int(rng.choice(sorted(self.readers)))
+        clip = self.readers[k].clip(seq, start, self.config.length)
+        return augment_clip(clip, self.config.augment, rng)
+
+
+def first_item(batch: list[Clip]) -> Clip:
+    """DataLoader collate for one clip per step (the release trains with 1 sample per GPU)."""
+    return batch[0]
