@@ -14,9 +14,10 @@ import sys
 #: subcommand -> (module, one-line help). The table is the whole list: no discovery, no registry.
 COMMANDS: dict[str, tuple[str, str]] = {
     "inspect": ("letvic.commands.inspect", "summarise a V2X-Seq-SPD root and sanity-check its calibration"),
-    "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
+    "model-info": ("letvic.commands.model_info", "parameters per module and MACs per frame of a model preset"),
     "simulate": ("letvic.commands.simulate", "simulate a cooperative LiDAR dataset and write it as V2X-Seq-SPD"),
     "show": ("letvic.commands.show", "draw a bird's-eye view of one cooperative frame to a PNG"),
+    "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
 }
 
 

@@ -202,8 +202,8 @@ class ModelConfig:
 
 
 def paper() -> ModelConfig:
-    """The released LET-VIC sizes (``let_vic_delay0_10hz.py``)."""
-    return ModelConfig()
+    """The released LET-VIC sizes (``let_vic_delay0_10hz.py``), with the released track memory bank (length 4)."""
+    return ModelConfig(decoder=DecoderConfig(memory_bank=True))
 
 
 def small() -> ModelConfig:

@@ -45,7 +45,7 @@ class ModelInputs:
         vehicle_points: (N, 4) float32 x, y, z, intensity in the vehicle LiDAR frame.
         infrastructure_points: (M, 4) float32 in the infrastructure LiDAR frame, or None (vehicle-only).
         T_inf_from_veh: (1, 4, 4) float32, or None with the infrastructure.
-        infrastructure_time_offset_s: (1,) float32 ``t_inf - t_veh`` in seconds (<= 0), or None.
+        infrastructure_time_offset_s: (1,) float32 ``t_veh - t_inf`` in seconds (the latency, >= 0), or None.
         timestamp: vehicle sweep time in seconds.
         T_world_from_veh: (4, 4) float64 numpy pose of the vehicle LiDAR.
         T_prev_from_curr: (1, 4, 4) float32 current vehicle LiDAR -> previous one, or None on a
@@ -117,7 +117,7 @@ def prepare_inputs(frame: CooperativeFrame, classes: tuple[str, ...], device: to
     if frame.infrastructure is not None:
         inf_points = torch.as_tensor(frame.infrastructure.points, **f32).reshape(-1, 4)
         T_inf_from_veh = torch.as_tensor(frame.T_inf_from_veh, **f32).reshape(1, 4, 4)
-        offset = torch.tensor([-float(frame.latency_s)], **f32)
+        offset = torch.tensor([float(frame.latency_s)], **f32)
     else:
         inf_points = T_inf_from_veh = offset = None
     if prev_T_world_from_veh is not None:

@@ -1,0 +1,238 @@
+"""The LET-VIC model: per-side pillar encoders, a shared BEV trunk, the cooperative BEV encoder, the
+track-query decoder with its heads, and the query interaction module - driven frame by frame by
+:meth:`LETVIC.step`.
+
+``step`` is the same function in training and at inference. The single difference - who decides the
+identities of the queries - is its ``assigner`` argument: the criterion's
+:class:`~letvic.models.criterion.ClipMatcher` (ground truth) in training, the
+:class:`~letvic.models.lifecycle.Lifecycle` (scores) at inference. LET-V (``use_infrastructure``
+False) runs exactly the path of a frame whose infrastructure sweep is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from letvic.data.structures import CooperativeFrame
+from letvic.geometry.boxes import Boxes3D
+from letvic.models.bev_encoder import BEVEncoder, SideFeatures
+from letvic.models.box_coder import decode, tensor_to_boxes
+from letvic.models.config import ModelConfig
+from letvic.models.decoder import TrackDecoder
+from letvic.models.heads import DetectionHeads
+from letvic.models.inputs import GroundTruth, ModelInputs, prepare_inputs
+from letvic.models.pillars import PillarEncoder
+from letvic.models.query_interaction import QueryInteraction, advance_tracks
+from letvic.models.track_state import IdentityAssignment, QueryCandidates, TrackState
+from letvic.models.trunk import BEVTrunk
+
+
+class IdentityAssigner(Protocol):
+    """Decides who is who after the decoder: ClipMatcher (training) or Lifecycle (inference)."""
+
+    def assign(self, candidates: QueryCandidates, gt: GroundTruth | None) -> IdentityAssignment: ...
+
+
+@dataclass
+class TrackedObjects:
+    """The objects a step reports (numpy, vehicle LiDAR frame).
+
+    Attributes:
+        boxes: the reported boxes ("vehicle_lidar"). track_ids: (R,) int64. scores: (R,) float.
+        labels: (R,) int64 class index.
+    """
+
+    boxes: Boxes3D
+    track_ids: np.ndarray
+    scores: np.ndarray
+    labels: np.ndarray
+
+
+@dataclass
+class StepOutput:
+    """Everything one step produced, for N = Q detect + T track queries (track queries first).
+
+    Attributes:
+        class_logits: (L, N, K) per decoder layer.
+        box_codes: (L, N, 10) per decoder layer (metric centres).
+        references: (L + 1, N, 3) normalised reference points (input, then after each layer).
+        query_ids: (N,) long identities after the assignment (-1: none).
+        is_track: (N,) bool, query came from the incoming state.
+        scores: (N,) float max class probability (last layer). labels: (N,) long.
+        boxes: (N, 9) decoded box tensor of the last layer (vehicle LiDAR frame).
+        report: (N,) bool, reported by the assigner.
+        assignment: the assigner's full decision.
+        state: the next frame's :class:`TrackState` (tracks + this frame's BEV, pose, time).
+        bev: (1, H * W, C) this frame's BEV features.
+    """
+
+    class_logits: Tensor
+    box_codes: Tensor
+    references: Tensor
+    query_ids: Tensor
+    is_track: Tensor
+    scores: Tensor
+    labels: Tensor
+    boxes: Tensor
+    report: Tensor
+    assignment: IdentityAssignment
+    state: TrackState
+    bev: Tensor
+
+    def tracked_objects(self) -> TrackedObjects:
+        """The reported objects with their track ids."""
+        sel = self.report
+        return TrackedObjects(
+            boxes=tensor_to_boxes(self.boxes[sel].float(), "vehicle_lidar"),
+            track_ids=self.query_ids[sel].cpu().numpy().astype(np.int64),
+            scores=self.scores[sel].detach().float().cpu().numpy(),
+            labels=self.labels[sel].cpu().numpy().astype(np.int64),
+        )
+
+
+class LETVIC(nn.Module):
+    """LET-VIC (and LET-V with ``cfg.use_infrastructure = False``).
+
+    Args:
+        cfg: the model configuration (see :mod:`letvic.models.config`).
+        bf16: run the forward under bfloat16 autocast (outputs are returned in float32).
+    """
+
+    def __init__(self, cfg: ModelConfig, bf16: bool = False) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.bf16 = bf16
+        c = cfg.encoder.embed_dims
+        if cfg.use_infrastructure and cfg.vehicle_pillars.out_channels != cfg.infrastructure_pillars.out_channels:
+            raise ValueError("both sides' pillar nets must have the same out_channels (one shared trunk)")
+        self.grid = cfg.encoder.grid
+        self.vehicle_pillars = PillarEncoder(cfg.vehicle_pillars)
+        self.infrastructure_pillars = PillarEncoder(cfg.infrastructure_pillars) if cfg.use_infrastructure else None
+        self.trunk = BEVTrunk(cfg.trunk, cfg.vehicle_pillars.out_channels)
+        self.encoder = BEVEncoder(cfg.encoder, cfg.trunk.num_levels)
+        self.query_embedding = nn.Embedding(cfg.decoder.num_queries, 2 * c)
+        self.reference_points = nn.Linear(c, 3)
+        self.decoder = TrackDecoder(cfg.decoder, c, self.grid)
+        self.heads = DetectionHeads(c, cfg.num_classes, cfg.decoder.num_layers)
+        self.query_interaction = QueryInteraction(c, cfg.decoder, cfg.tracking)
+        nn.init.xavier_uniform_(self.reference_points.weight)
+        nn.init.zeros_(self.reference_points.bias)
+
+    # ----------------------------------------------------------------------------------------------
+    @property
+    def device(self) -> torch.device:
+        return self.query_embedding.weight.device
+
+    def initial_state(self) -> TrackState:
+        """The empty state to start a clip / sequence with."""
+        mem = self.cfg.decoder.memory_bank_len if self.cfg.decoder.memory_bank else 0
+        return TrackState.empty(self.cfg.encoder.embed_dims, self.device, mem)
+
+    def prepare(self, frame: CooperativeFrame, state: TrackState, with_gt: bool = True) -> ModelInputs:
+        """Convert a frame relative to the state's previous frame (ego motion, dt)."""
+        return prepare_inputs(frame, self.cfg.classes, self.device, state.T_world_from_veh, state.timestamp,
+                              self.grid, with_gt=with_gt)
+
+    def _autocast(self):
+        if not self.bf16:
+            return contextlib.nullcontext()
+        return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
+
+    def side_features(self, inputs: ModelInputs) -> list[SideFeatures]:
+        """Multi-level BEV features of each side present (vehicle first)."""
+        eye = torch.eye(4, device=self.device)[None]
+        zero = torch.zeros(1, device=self.device)
+        veh = SideFeatures(self.trunk(self.vehicle_pillars([inputs.vehicle_points])), self.vehicle_pillars.grid,
+                           eye, zero)
+        sides = [veh]
+        if self.infrastructure_pillars is not None and inputs.has_infrastructure:
+            inf = SideFeatures(self.trunk(self.infrastructure_pillars([inputs.infrastructure_points])),
+                               self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
+                               inputs.infrastructure_time_offset_s)
+            sides.append(inf)
+        return sides
+
+    def encode_bev(self, inputs: ModelInputs, state: TrackState) -> Tensor:
+        """(1, H * W, C) BEV of this frame; the previous BEV (detached) is used when the state has one."""
+        use_prev = state.bev is not None and inputs.T_prev_from_curr is not None and (
+            self.training or self.cfg.encoder.use_prev_bev_at_inference)
+        prev = state.bev.detach() if use_prev else None
+        T_prev = inputs.T_prev_from_curr if use_prev else None
+        return self.encoder(self.side_features(inputs), prev, T_prev)
+
+    def _queries(self, state: TrackState) -> tuple[Tensor, Tensor, Tensor]:
+        """content, pos (1, N, C) and references (1, N, 3) of [tracks..., detect queries...]."""
+        c = self.cfg.encoder.embed_dims
+        emb = self.query_embedding.weight
+        pos_d, content_d = emb[:, :c][None], emb[:, c:][None]
+        ref_d = torch.sigmoid(self.reference_points(pos_d))
+        content = torch.cat([state.content.to(content_d.dtype), content_d], 1)
+        pos = torch.cat([state.pos.to(pos_d.dtype), pos_d], 1)
+        ref = torch.cat([state.reference.to(ref_d.dtype), ref_d], 1)
+        return content, pos, ref
+
+    # ----------------------------------------------------------------------------------------------
+    def step(self, frame: CooperativeFrame | ModelInputs, state: TrackState, assigner: IdentityAssigner) -> StepOutput:
+        """Process one cooperative frame.
+
+        Args:
+            frame: the frame (converted with :meth:`prepare` relative to ``state``), or prepared inputs.
+            state: tracks and temporal context from the previous frame (:meth:`initial_state` first).
+            assigner: who decides identities - ``ClipMatcher`` (training; it also records the loss) or
+                ``Lifecycle`` (inference).
+
+        Returns:
+            :class:`StepOutput`, whose ``state`` goes into the next call.
+        """
+        inputs = frame if isinstance(frame, ModelInputs) else self.prepare(frame, state)
+        state = advance_tracks(state, inputs.dt, inputs.T_curr_from_prev, self.grid)
+        n_track = len(state)
+        with self._autocast():
+            bev = self.encode_bev(inputs, state)
+            content, pos, ref = self._queries(state)
+            bev_shape = self.cfg.encoder.bev_shape
+            dec = self.decoder(content, pos, ref, bev, bev_shape, self.heads)
+        logits = dec.class_logits[:, 0].float()
+        codes = dec.box_codes[:, 0].float()
+        n = logits.shape[1]
+        is_track = torch.zeros(n, dtype=torch.bool, device=self.device)
+        is_track[:n_track] = True
+        ids = torch.full((n,), -1, dtype=torch.long, device=self.device)
+        ids[:n_track] = state.ids
+        misses = torch.zeros(n, dtype=torch.long, device=self.device)
+        misses[:n_track] = state.miss_counts
+        probs = torch.sigmoid(logits[-1].detach())
+        scores, labels = probs.max(-1) if probs.shape[1] else (probs.new_zeros(n), ids.new_zeros(n))
+        boxes = decode(codes[-1])
+        candidates = QueryCandidates(is_track=is_track, ids=ids, miss_counts=misses, class_logits=logits,
+                                     box_codes=codes, scores=scores, labels=labels, boxes=boxes,
+                                     next_id=state.next_id)
+
+        # ---- the one place where training and inference differ: who assigns identities ----
+        assignment = assigner.assign(candidates, inputs.gt)
+
+        memory = empty = None
+        if self.query_interaction.memory_bank is not None:
+            mem_len = self.cfg.decoder.memory_bank_len
+            memory = torch.zeros(1, n, mem_len, self.cfg.encoder.embed_dims, device=self.device)
+            empty = torch.ones(n, mem_len, dtype=torch.bool, device=self.device)
+            if n_track:
+                memory[:, :n_track] = state.memory.to(memory.dtype)
+                empty[:n_track] = state.memory_mask
+        with self._autocast():
+            new_state = self.query_interaction(dec.hidden[-1], pos, dec.references[-1], candidates, assignment,
+                                               memory, empty)
+        new_state = replace(new_state, content=new_state.content.float(), pos=new_state.pos.float(),
+                            reference=new_state.reference.float(),
+                            memory=None if new_state.memory is None else new_state.memory.float(),
+                            bev=bev.detach().float(), T_world_from_veh=inputs.T_world_from_veh,
+                            timestamp=inputs.timestamp)
+        return StepOutput(class_logits=logits, box_codes=codes, references=dec.references[:, 0].float(),
+                          query_ids=assignment.ids, is_track=is_track, scores=scores, labels=labels, boxes=boxes,
+                          report=assignment.report, assignment=assignment, state=new_state, bev=bev.float())

@@ -1,0 +1,169 @@
+"""Shape contracts and edge cases of LETVIC.step (tiny preset)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
+from letvic.geometry.boxes import Boxes3D
+from letvic.geometry.transforms import make_transform
+from letvic.models.complexity import synthetic_frame
+from letvic.models.config import TrackingConfig, tiny
+from letvic.models.criterion import ClipMatcher
+from letvic.models.letvic import LETVIC, StepOutput
+from letvic.models.lifecycle import Lifecycle
+from letvic.models.track_state import TrackState
+
+
+def _gt(n=2) -> ObjectLabels:
+    centre = np.array([[10.0, 3.0, -1.0], [-12.0, -6.0, -1.0], [25.0, 20.0, -1.0]])[:n]
+    return ObjectLabels(Boxes3D(centre, np.tile([4.5, 1.9, 1.6], (n, 1)), np.zeros(n), np.zeros((n, 2))),
+                        class_name=["car"] * n, track_id=[str(i) for i in range(n)])
+
+
+def _frame(t=0.0, n_points=3000, infrastructure=True, gt=2, inf_points=None, seed=0) -> CooperativeFrame:
+    f = synthetic_frame(tiny(), n_points, seed=seed, with_infrastructure=infrastructure)
+    veh = replace(f.vehicle, timestamp=t, T_world_from_ego=make_transform(np.eye(3), [2.0 * t, 0.0, 0.0]))
+    inf = f.infrastructure
+    if inf is not None and inf_points is not None:
+        inf = replace(inf, points=inf_points)
+    return CooperativeFrame(veh, inf, f.T_veh_from_inf, f.latency_s, _gt(gt))
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    return LETVIC(tiny())
+
+
+def _check(out: StepOutput, model: LETVIC, n_tracks: int):
+    cfg = model.cfg
+    L, Q, K = cfg.decoder.num_layers, cfg.decoder.num_queries, cfg.num_classes
+    n = Q + n_tracks
+    assert out.class_logits.shape == (L, n, K)
+    assert out.box_codes.shape == (L, n, 10)
+    assert out.references.shape == (L + 1, n, 3)
+    assert out.query_ids.shape == (n,) and out.is_track.shape == (n,)
+    assert int(out.is_track.sum()) == n_tracks and bool(out.is_track[:n_tracks].all())
+    assert out.boxes.shape == (n, 9) and out.scores.shape == (n,)
+    h, w = cfg.encoder.bev_shape
+    assert out.bev.shape == (1, h * w, cfg.encoder.embed_dims)
+    assert isinstance(out.state, TrackState) and out.state.bev is not None and not out.state.bev.requires_grad
+    assert torch.isfinite(out.class_logits).all() and torch.isfinite(out.box_codes).all()
+
+
+def _train_clip(model, frames):
+    model.train()
+    matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
+    state = model.initial_state()
+    outs = []
+    for f in frames:
+        out = model.step(f, state, matcher)
+        _check(out, model, len(state))
+        state = out.state
+        outs.append(out)
+    return matcher.clip_loss(), outs
+
+
+def test_training_clip_with_both_sides(model):
+    model.zero_grad()
+    loss, outs = _train_clip(model, [_frame(0.0), _frame(0.1, seed=1)])
+    assert torch.isfinite(loss.total) and loss.cls.shape == (model.cfg.decoder.num_layers,)
+    loss.total.backward()
+    for name in ("vehicle_pillars", "infrastructure_pillars", "trunk", "encoder", "decoder", "heads",
+                 "query_embedding", "reference_points"):
+        grads = [p.grad for p in getattr(model, name).parameters() if p.grad is not None]
+        assert grads and any(g.abs().sum() > 0 for g in grads), f"no gradient reaches {name}"
+    assert outs[1].state.T_world_from_veh is not None and outs[1].state.timestamp == 0.1
+
+
+@pytest.mark.parametrize("case", ["no_infrastructure", "infrastructure_out_of_range", "empty_clouds", "zero_gt"])
+def test_edge_cases_give_finite_losses(model, case):
+    if case == "no_infrastructure":
+        frames = [_frame(0.0, infrastructure=False), _frame(0.1, infrastructure=False)]
+    elif case == "infrastructure_out_of_range":
+        far = np.array([[-30.0, 0.0, 0.0, 10.0]] * 50 + [[50.0, 80.0, 0.0, 1.0]] * 50, dtype=np.float32)
+        frames = [_frame(0.0, inf_points=far), _frame(0.1, inf_points=far)]
+    elif case == "empty_clouds":
+        empty = np.zeros((0, 4), np.float32)
+        frames = [replace(_frame(t, inf_points=empty), vehicle=replace(_frame(t).vehicle, points=empty))
+                  for t in (0.0, 0.1)]
+    else:
+        frames = [_frame(0.0, gt=0), _frame(0.1, gt=0)]
+    model.zero_grad()
+    loss, _ = _train_clip(model, frames)
+    assert torch.isfinite(loss.total)
+    loss.total.backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+
+
+def test_let_v_is_the_path_of_a_missing_infrastructure_frame(model):
+    torch.manual_seed(1)
+    let_v = LETVIC(model.cfg.vehicle_only())
+    assert let_v.infrastructure_pillars is None
+    missing = let_v.load_state_dict(model.state_dict(), strict=False)
+    assert not missing.missing_keys
+    model.eval(), let_v.eval()
+    frame = _frame(0.0)
+    no_inf = CooperativeFrame(frame.vehicle, None, None, 0.0, frame.gt)
+    with torch.no_grad():
+        a = let_v.step(frame, let_v.initial_state(), Lifecycle(model.cfg.tracking))
+        b = model.step(no_inf, model.initial_state(), Lifecycle(model.cfg.tracking))
+        c = model.step(frame, model.initial_state(), Lifecycle(model.cfg.tracking))
+    assert torch.allclose(a.class_logits, b.class_logits, atol=1e-5)
+    assert torch.allclose(a.box_codes, b.box_codes, atol=1e-4)
+    assert not torch.allclose(a.class_logits, c.class_logits, atol=1e-5)  # infrastructure changes LET-VIC
+
+
+def test_inference_carries_tracks_ids_and_previous_bev(model):
+    model.eval()
+    lc = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0))
+    with torch.no_grad():
+        s0 = model.initial_state()
+        o1 = model.step(_frame(0.0), s0, lc)
+        _check(o1, model, 0)
+        q = model.cfg.decoder.num_queries
+        assert len(o1.state) == q and o1.state.ids.tolist() == list(range(q)) and o1.state.next_id == q
+        o2 = model.step(_frame(0.1, seed=1), o1.state, lc)
+        _check(o2, model, q)
+        assert o2.query_ids[:q].tolist() == list(range(q))
+        assert o2.query_ids[q:].tolist() == list(range(q, 2 * q))
+        rep = o2.tracked_objects()
+        assert len(rep.boxes) == 2 * q and rep.boxes.frame == "vehicle_lidar"
+        # the previous BEV is used at inference unless disabled (the release's behaviour)
+        no_prev = LETVIC(replace(model.cfg, encoder=replace(model.cfg.encoder, use_prev_bev_at_inference=False)))
+        no_prev.load_state_dict(model.state_dict())
+        no_prev.eval()
+        o2b = no_prev.step(_frame(0.1, seed=1), o1.state, lc)
+        o2c = no_prev.step(_frame(0.1, seed=1), replace(o1.state, bev=None), lc)
+    assert torch.allclose(o2b.bev, o2c.bev, atol=1e-6)
+    assert not torch.allclose(o2.bev, o2b.bev, atol=1e-6)
+
+
+def test_bf16_autocast_runs(model):
+    torch.manual_seed(0)
+    m = LETVIC(model.cfg, bf16=True)
+    m.load_state_dict(model.state_dict())
+    m.eval()
+    with torch.no_grad():
+        out = m.step(_frame(0.0), m.initial_state(), Lifecycle(m.cfg.tracking))
+    assert out.class_logits.dtype == torch.float32 and torch.isfinite(out.class_logits).all()
+    assert out.state.content.dtype == torch.float32
+
+
+def test_matcher_requires_gt(model):
+    model.train()
+    frame = _frame(0.0)
+    inputs = model.prepare(frame, model.initial_state(), with_gt=False)
+    with pytest.raises(ValueError, match="ground truth"):
+        model.step(inputs, model.initial_state(), ClipMatcher(model.cfg.loss, model.cfg.num_classes))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_runs_on_cuda(model):
+    m = LETVIC(model.cfg).cuda().eval()
+    with torch.no_grad():
+        out = m.step(_frame(0.0), m.initial_state(), Lifecycle(m.cfg.tracking))
+    assert out.class_logits.is_cuda and out.state.content.is_cuda
