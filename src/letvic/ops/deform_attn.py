@@ -62,7 +62,7 @@ def _level_maps(value: Tensor, spatial_shapes: Tensor) -> list[Tensor]:
     sizes = [int(h) * int(w) for h, w in spatial_shapes.tolist()]
     maps = []
     for v, (h, w) in zip(value.split(sizes, dim=1), spatial_shapes.tolist()):
-        maps.append(v.permute(0, 2, 3, 1).reshape(b * m, d, int(h), int(w)))
+        maps.append(v.permute(0, 2, 3, 1).reshape(b * m, d, int(h), int(w)).contiguous())
     return maps
 
 
@@ -104,14 +104,16 @@ def ms_deform_attn_reference(value: Tensor, spatial_shapes: Tensor, sampling_loc
 
 
 def _chunk_forward(level_maps: tuple[Tensor, ...], locations: Tensor, weights: Tensor) -> Tensor:
-    """One query chunk. locations (B, q, M, L, P, 2), weights (B, q, M, L, P) -> (B * M, q, D)."""
-    b, q, m, _, p, _ = locations.shape
+    """One query chunk. locations (B, q, M, L, P, 2), weights (B, q, M, L, P) -> (B * M, D, q)."""
+    b, q, m, n_levels, p, _ = locations.shape
+    dtype = level_maps[0].dtype
+    # One contiguous copy per chunk, level-major: grid_sample is about 2x slower on strided grids.
+    grid = (2.0 * locations.to(dtype) - 1.0).permute(3, 0, 2, 1, 4, 5).reshape(n_levels, b * m, q, p, 2)
+    wts = weights.to(dtype).permute(3, 0, 2, 1, 4).reshape(n_levels, b * m, 1, q, p)
     out = None
     for lvl, level_map in enumerate(level_maps):
-        s = _sample(level_map, _grid(locations[:, :, :, lvl], level_map.dtype))  # (B*M, D, q, P)
-        w = weights[:, :, :, lvl].permute(0, 2, 1, 3).reshape(b * m, q, p, 1).to(s.dtype)
-        # (B*M, q, D, P) x (B*M, q, P, 1) -> (B*M, q, D): a batched matmul, no weighted copy of s.
-        contrib = torch.matmul(s.permute(0, 2, 1, 3), w).squeeze(-1)
+        s = _sample(level_map, grid[lvl])  # (B*M, D, q, P)
+        contrib = (s * wts[lvl]).sum(-1)  # (B*M, D, q)
         out = contrib if out is None else out + contrib
     assert out is not None
     return out
@@ -157,5 +159,5 @@ def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Te
             parts.append(checkpoint(_chunk_forward, level_maps, loc, w, use_reentrant=False))
         else:
             parts.append(_chunk_forward(level_maps, loc, w))
-    out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)  # (B*M, Q, D)
-    return out.view(b, m, q, d).permute(0, 2, 1, 3).reshape(b, q, m * d)
+    out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)  # (B*M, D, Q)
+    return out.view(b, m, d, q).permute(0, 3, 1, 2).reshape(b, q, m * d)
