@@ -148,18 +148,17 @@ class Traffic:
         yaws = np.zeros(len(present))
         vel = np.zeros((len(present), 2))
         for pi in np.unique(self.path_index[present]):
-            sel = present[self.path_index[present] == pi]
             out = np.flatnonzero(self.path_index[present] == pi)
-            path = self.paths[pi]
-            xy, yaw = path.pose(s1[sel])
+            sel = present[out]
+            xy, yaw = self.paths[pi].pose(s1[sel])
+            # speed along the path from a central (one-sided at the ends of presence) difference
             a = np.where(np.isfinite(s0[sel]), s0[sel], s1[sel])
             b = np.where(np.isfinite(s2[sel]), s2[sel], s1[sel])
-            xa, _ = path.pose(a)
-            xb, _ = path.pose(b)
             span = np.where(np.isfinite(s0[sel]), h, 0.0) + np.where(np.isfinite(s2[sel]), h, 0.0)
+            speed = (b - a) / np.maximum(span, 1e-9)
             centers[out, :2] = xy
             yaws[out] = yaw
-            vel[out] = (xb - xa) / np.maximum(span, 1e-9)[:, None]
+            vel[out] = speed[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         centers[:, 2] = self.size[present, 2] / 2
         snap = Snapshot(present.astype(np.int64), self.spd_type[present], centers, self.size[present], yaws, vel,
                         self.reflectivity[present], present == self.ego_uid)

@@ -98,57 +98,77 @@ class Sweep:
     box_truncated: np.ndarray
 
 
-def _index_range(lo: float, hi: float, start: float, step: float, n: int, wrap: bool) -> tuple[list[tuple[int, int]], bool]:
-    """Column / row slices covering [lo, hi] on the grid ``start + step * k``; (slices, clipped)."""
-    i0 = int(np.floor((lo - start) / step))
-    i1 = int(np.ceil((hi - start) / step)) + 1
-    if wrap:
-        if i1 - i0 >= n:
-            return [(0, n)], False
-        a, b = i0 % n, i1 % n
+@dataclass(frozen=True)
+class _Windows:
+    """Per-object ray windows: rows [r0, r1) and columns [c0, c1) (c1 may exceed A on a full circle)."""
+
+    r0: np.ndarray
+    r1: np.ndarray
+    c0: np.ndarray
+    c1: np.ndarray
+    clipped: np.ndarray
+    empty: np.ndarray
+
+    def slices(self, i: int, num_cols: int, wrap: bool) -> tuple[slice, list[slice]]:
+        """The row slice and the (one or two) column slices of object ``i``."""
+        rows = slice(int(self.r0[i]), int(self.r1[i]))
+        c0, c1 = int(self.c0[i]), int(self.c1[i])
+        if not wrap:
+            return rows, [slice(c0, c1)]
+        if c1 - c0 >= num_cols:
+            return rows, [slice(0, num_cols)]
+        a, b = c0 % num_cols, c1 % num_cols
         if a < b:
-            return [(a, b)], False
-        return [(a, n), (0, b)] if b > 0 else [(a, n)], False
-    clipped = i0 < 0 or i1 > n
-    i0, i1 = max(i0, 0), min(i1, n)
-    return ([(i0, i1)] if i1 > i0 else []), clipped
+            return rows, [slice(a, b)]
+        return rows, ([slice(a, num_cols), slice(0, b)] if b > 0 else [slice(a, num_cols)])
 
 
-def _window(grid: RayGrid, corners_level: np.ndarray) -> tuple[list[tuple[int, int]], list[tuple[int, int]], bool]:
-    """Conservative (row slices, column slices, truncated) of the rays that can hit a convex object.
+def _box_corners(center: np.ndarray, size: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(N, 8, 3) corners of N yawed boxes (centre (N, 3), size (N, 3), yaw (N,))."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    local = signs[None] * (np.asarray(size)[:, None, :] / 2)
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    x = c * local[..., 0] - s * local[..., 1]
+    y = s * local[..., 0] + c * local[..., 1]
+    return np.stack([x, y, local[..., 2]], axis=-1) + np.asarray(center)[:, None, :]
 
-    Args:
-        corners_level: (8, 3) corners of the object's bounding box in the level frame.
+
+def _windows(grid: RayGrid, corners_level: np.ndarray) -> _Windows:
+    """Conservative ray windows of N convex objects given their bounding-box corners (N, 8, 3) (level frame).
+
+    Azimuth: the extremes of a convex object that does not surround the sensor's vertical axis are at
+    its corners. Elevation: bounded with the nearest / farthest horizontal distance of the object's
+    bounding circle (corner elevations alone are not conservative).
     """
+    A, B = len(grid.azimuth), len(grid.elevation)
+    az_step = grid.azimuth[1] - grid.azimuth[0] if A > 1 else 1.0
+    el_step = grid.elevation[1] - grid.elevation[0] if B > 1 else 1.0
     c = corners_level @ grid.R_level_from_sensor  # to the sensor frame (R^T applied row-wise)
-    center = c.mean(axis=0)
-    rho_c = float(np.hypot(center[0], center[1]))
-    r_xy = float(np.max(np.hypot(c[:, 0] - center[0], c[:, 1] - center[1])))
-    az_step = grid.azimuth[1] - grid.azimuth[0] if len(grid.azimuth) > 1 else 1.0
-    el_step = grid.elevation[1] - grid.elevation[0] if len(grid.elevation) > 1 else 1.0
-    if rho_c <= r_xy + 1e-6:  # the sensor's vertical axis may pass through the object: all azimuths
-        lo_az, hi_az = grid.azimuth[0] - az_step, grid.azimuth[-1] + az_step
-        rho_min = 1e-3
-    else:
-        az_c = np.arctan2(center[1], center[0])
-        rel = (np.arctan2(c[:, 1], c[:, 0]) - az_c + np.pi) % (2 * np.pi) - np.pi
-        lo_az, hi_az = az_c + rel.min(), az_c + rel.max()
-        rho_min = rho_c - r_xy
+    center = c.mean(axis=1)
+    rho_c = np.hypot(center[:, 0], center[:, 1])
+    r_xy = np.max(np.hypot(c[..., 0] - center[:, None, 0], c[..., 1] - center[:, None, 1]), axis=1)
+    around = rho_c <= r_xy + 1e-6  # the sensor's vertical axis may pass through the object: all azimuths
+    az_c = np.arctan2(center[:, 1], center[:, 0])
+    rel = (np.arctan2(c[..., 1], c[..., 0]) - az_c[:, None] + np.pi) % (2 * np.pi) - np.pi
+    lo_az = np.where(around, grid.azimuth[0] - az_step, az_c + rel.min(axis=1))
+    hi_az = np.where(around, grid.azimuth[-1] + az_step, az_c + rel.max(axis=1))
+    rho_min = np.where(around, 1e-3, rho_c - r_xy)
     rho_max = rho_c + r_xy
-    zmin, zmax = float(c[:, 2].min()), float(c[:, 2].max())
-    el_hi = np.arctan2(zmax, rho_min if zmax > 0 else rho_max)
-    el_lo = np.arctan2(zmin, rho_max if zmin > 0 else rho_min)
-    rows, _ = _index_range(el_lo, el_hi, grid.elevation[0], el_step, len(grid.elevation), wrap=False)
-    cols, clipped = _index_range(lo_az, hi_az, grid.azimuth[0], az_step, len(grid.azimuth), wrap=grid.full_circle)
-    return rows, cols, clipped
-
-
-def _box_corners(center: np.ndarray, size: np.ndarray, yaw: float) -> np.ndarray:
-    sx, sy, sz = size / 2
-    local = np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return local @ R.T + center
+    zmin, zmax = c[..., 2].min(axis=1), c[..., 2].max(axis=1)
+    el_hi = np.arctan2(zmax, np.where(zmax > 0, rho_min, rho_max))
+    el_lo = np.arctan2(zmin, np.where(zmin > 0, rho_max, rho_min))
+    r0 = np.clip(np.floor((el_lo - grid.elevation[0]) / el_step), 0, B).astype(np.int64)
+    r1 = np.clip(np.ceil((el_hi - grid.elevation[0]) / el_step) + 1, 0, B).astype(np.int64)
+    c0 = np.floor((lo_az - grid.azimuth[0]) / az_step).astype(np.int64)
+    c1 = (np.ceil((hi_az - grid.azimuth[0]) / az_step) + 1).astype(np.int64)
+    if grid.full_circle:
+        clipped = np.zeros(len(c0), dtype=bool)
+    else:
+        clipped = (c0 < 0) | (c1 > A)
+        c0, c1 = np.clip(c0, 0, A), np.clip(c1, 0, A)
+    too_far = rho_min > grid.config.max_range_m
+    empty = (r1 <= r0) | (c1 <= c0) | too_far
+    return _Windows(r0, r1, c0, c1, clipped & ~too_far, empty)
 
 
 def _hit_box(d: np.ndarray, center: np.ndarray, half: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
@@ -227,50 +247,37 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
     trunc = np.zeros(n_box, dtype=bool)
     max_r = cfg.max_range_m
 
-    def update(rows, cols, t, oid):
-        for r0, r1 in rows:
-            for c0, c1 in cols:
-                sl = (slice(r0, r1), slice(c0, c1))
-                tt = t(sl)
-                if tt is None:
-                    continue
-                tv, cv = tt
-                closer = tv < depth[sl]
-                if not closer.any():
-                    continue
-                depth[sl] = np.where(closer, tv, depth[sl])
-                ident[sl] = np.where(closer, oid, ident[sl])
-                cosb[sl] = np.where(closer, cv, cosb[sl])
+    def update(rows: slice, cols: list[slice], hit, oid: int) -> int:
+        """Depth-test one object's hits in its window; returns its unoccluded in-range hits."""
+        count = 0
+        for cs in cols:
+            sl = (rows, cs)
+            tv, cv = hit(dirs[sl])
+            count += int(np.count_nonzero(tv < max_r))
+            closer = tv < depth[sl]
+            if not closer.any():
+                continue
+            depth[sl] = np.where(closer, tv, depth[sl])
+            ident[sl] = np.where(closer, oid, ident[sl])
+            cosb[sl] = np.where(closer, cv, cosb[sl])
+        return count
 
-    for i in range(n_box):
-        center, size, yaw = box_center[i], box_size[i], float(box_yaw[i])
-        if np.hypot(center[0], center[1]) - 0.5 * np.hypot(size[0], size[1]) > max_r:
-            continue
-        rows, cols, clipped = _window(grid, _box_corners(center, size, yaw))
-        trunc[i] = clipped
-        half = size / 2
-        count = [0]
-
-        def t_box(sl, center=center, half=half, yaw=yaw, count=count):
-            t, cos = _hit_box(dirs[sl], center, half, yaw)
-            count[0] += int(np.count_nonzero(t < max_r))
-            return t, cos
-
-        update(rows, cols, t_box, i)
-        unocc[i] = count[0]
-
-    for j in range(len(cyl_xy)):
-        cxy, r = cyl_xy[j], float(cyl_radius[j])
-        if np.hypot(cxy[0], cxy[1]) - r > max_r:
-            continue
-        corners = _box_corners(np.array([cxy[0], cxy[1], (cyl_z0[j] + cyl_z1[j]) / 2]),
-                               np.array([2 * r, 2 * r, cyl_z1[j] - cyl_z0[j]]), 0.0)
-        rows, cols, _ = _window(grid, corners)
-
-        def t_cyl(sl, cxy=cxy, r=r, z0=float(cyl_z0[j]), z1=float(cyl_z1[j])):
-            return _hit_cylinder(dirs[sl], cxy, r, z0, z1)
-
-        update(rows, cols, t_cyl, n_box + j)
+    wrap = grid.full_circle
+    if n_box:
+        win = _windows(grid, _box_corners(box_center, box_size, box_yaw))
+        trunc[:] = win.clipped
+        for i in np.flatnonzero(~win.empty):
+            rows, cols = win.slices(i, A, wrap)
+            center, half, yaw = box_center[i], box_size[i] / 2, float(box_yaw[i])
+            unocc[i] = update(rows, cols, lambda d, c=center, h=half, y=yaw: _hit_box(d, c, h, y), i)
+    if len(cyl_xy):
+        centers = np.column_stack([cyl_xy, (cyl_z0 + cyl_z1) / 2])
+        sizes = np.column_stack([2 * cyl_radius, 2 * cyl_radius, cyl_z1 - cyl_z0])
+        win = _windows(grid, _box_corners(centers, sizes, np.zeros(len(cyl_xy))))
+        for j in np.flatnonzero(~win.empty):
+            rows, cols = win.slices(j, A, wrap)
+            update(rows, cols, lambda d, c=cyl_xy[j], r=float(cyl_radius[j]), z0=float(cyl_z0[j]),
+                   z1=float(cyl_z1[j]): _hit_cylinder(d, c, r, z0, z1), n_box + j)
 
     keep = (depth < max_r) & (rng.random((B, A)) >= cfg.dropout)
     rng_noise = rng.standard_normal((B, A)) * cfg.range_noise_m

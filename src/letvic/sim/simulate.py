@@ -12,6 +12,7 @@ is taken at t_i = t_v - phase, with a per-sequence phase in [0, infra_phase_max_
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,7 +138,8 @@ def _cast_in(grid: RayGrid, T_level_from_site: np.ndarray, boxes: Boxes3D, refle
 
 
 def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, infra_frame_start: int,
-                      books: dict[str, TrackIdBook] | None = None) -> SimulatedSequence:
+                      books: dict[str, TrackIdBook] | None = None,
+                      on_frame: Callable[[], None] | None = None) -> SimulatedSequence:
     """Simulate sequence number ``index`` of a dataset.
 
     Args:
@@ -145,6 +147,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         index: sequence number (the vehicle sequence id is ``f"{index:04d}"``).
         vehicle_frame_start, infra_frame_start: first frame number of each side.
         books: track-id books "veh", "inf", "coop" shared over the dataset (fresh ones when None).
+        on_frame: called after each simulated frame pair (progress reporting).
     """
     books = books or {k: TrackIdBook() for k in ("veh", "inf", "coop")}
     for b in books.values():
@@ -229,6 +232,8 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         coop_n.append(len(coop))
         for s in coop.from_side:
             counts[str(s)] += 1
+        if on_frame is not None:
+            on_frame()
     record = SequenceRecord(seq_id, inf_seq_id, veh_frames, inf_frames, pairs)
     truth = SequenceTruth(phase, calib_err, T_world_from_inf, np.stack(T_true), world, traffic)
     return SimulatedSequence(record, truth, veh_pts, inf_pts, coop_n, counts)
@@ -289,7 +294,8 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
     ids = []
     bar = tqdm(total=config.sequences * n_frames, unit="pair", desc="simulate", disable=not progress)
     for i in range(config.sequences):
-        seq = simulate_sequence(config, i, i * n_frames, INFRA_FRAME_ID_BASE + i * n_frames, books)
+        seq = simulate_sequence(config, i, i * n_frames, INFRA_FRAME_ID_BASE + i * n_frames, books,
+                                on_frame=lambda: bar.update(1))
         writer.add_sequence(seq.record)
         ids.append(seq.record.sequence_id)
         veh_pts += seq.vehicle_points
@@ -297,7 +303,6 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
         coop_n += seq.cooperative_objects
         for k, v in seq.from_side_counts.items():
             counts[k] += v
-        bar.update(n_frames)
     bar.close()
     split = make_split(ids, config.split_fractions, config.seed)
     writer.finish(split)
