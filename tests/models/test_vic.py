@@ -117,3 +117,12 @@ def test_gradients_flow_to_both_sides():
     vic(q, torch.zeros(1, 256, C), [veh, inf]).square().mean().backward()
     assert veh.value.grad.abs().sum() > 0 and inf.value.grad.abs().sum() > 0 and q.grad.abs().sum() > 0
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in vic.parameters())
+
+
+def test_sampling_locations_stay_float32_under_bf16():
+    vic = module()
+    uv = torch.full((1, 3, 2, 2), 0.123456789)
+    off = torch.zeros(1, 3, 2, LEVELS, 4, 2, dtype=torch.bfloat16)
+    loc = vic.sampling_locations(off, uv, torch.tensor([[256, 256], [128, 128]]))
+    assert loc.dtype == torch.float32
+    torch.testing.assert_close(loc, torch.full_like(loc, 0.123456789))

@@ -109,16 +109,17 @@ class TemporalSelfAttention(nn.Module):
         m, p = self.num_heads, self.num_points
         if prev_bev is None:
             prev_bev, ref_prev = query, None
-        ref_curr_b = ref_curr.to(query.dtype).unsqueeze(0).expand(b, q, 2)
-        ref_prev_b = ref_curr_b if ref_prev is None else ref_prev.to(query.dtype)
+        # reference points and offsets in float32 whatever the autocast dtype (sub-cell precision)
+        ref_curr_b = ref_curr.float().unsqueeze(0).expand(b, q, 2)
+        ref_prev_b = ref_curr_b if ref_prev is None else ref_prev.float()
         queue = torch.stack([prev_bev, query], dim=1)  # (B, 2, Q, C)
         value = self.value_proj(queue).reshape(b * QUEUE, q, m, c // m)
         x = torch.cat([prev_bev, query + query_pos], dim=-1)
         offsets = self.sampling_offsets(x).view(b, q, m, QUEUE, p, 2).permute(0, 3, 1, 2, 4, 5)
         weights = self.attention_weights(x).view(b, q, m, QUEUE, p).softmax(-1).permute(0, 3, 1, 2, 4)
         ref = torch.stack([ref_prev_b, ref_curr_b], dim=1)  # (B, 2, Q, 2)
-        norm = offsets.new_tensor([w, h])
-        loc = ref[:, :, :, None, None, :] + offsets / norm  # (B, 2, Q, M, P, 2)
+        norm = torch.tensor([w, h], dtype=torch.float32, device=query.device)
+        loc = ref[:, :, :, None, None, :] + offsets.float() / norm  # (B, 2, Q, M, P, 2)
         shapes = torch.tensor([[h, w]], dtype=torch.long, device=query.device)
         out = ms_deform_attn(value, shapes, loc.reshape(b * QUEUE, q, m, 1, p, 2),
                              weights.reshape(b * QUEUE, q, m, 1, p), query_chunk=self.query_chunk)

@@ -125,9 +125,10 @@ class VICCrossAttention(nn.Module):
         """Offsets (B, Q, M, L, P, 2) in level pixels + anchors (B, Q, K, 2) -> (B, Q, M, L, P, 2) normalised."""
         b, q, m, n_levels, p, _ = offsets.shape
         k = self.height_anchors
-        norm = spatial_shapes.flip(-1).to(offsets.dtype).view(1, 1, 1, n_levels, 1, 1, 2)  # (W, H)
-        off = offsets.view(b, q, m, n_levels, p // k, k, 2) / norm
-        return (uv.to(offsets.dtype)[:, :, None, None, None] + off).view(b, q, m, n_levels, p, 2)
+        # float32 whatever the autocast dtype: bfloat16 cannot resolve a cell of a 256-cell map.
+        norm = spatial_shapes.flip(-1).float().view(1, 1, 1, n_levels, 1, 1, 2)  # (W, H)
+        off = offsets.float().view(b, q, m, n_levels, p // k, k, 2) / norm
+        return (uv.float()[:, :, None, None, None] + off).view(b, q, m, n_levels, p, 2)
 
     def forward(self, query: Tensor, query_pos: Tensor, sides: list[ProjectedSide],
                 cec: CalibrationCompensation | None = None) -> Tensor:

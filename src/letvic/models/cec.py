@@ -69,11 +69,11 @@ class CalibrationCompensation(nn.Module):
             case CECMode.NONE:
                 return None
             case CECMode.GLOBAL:
-                return self.offset.to(query.dtype).view(1, 1, self.num_sides, 2).expand(b, q, -1, -1)
+                return self.offset.view(1, 1, self.num_sides, 2).expand(b, q, -1, -1)
             case CECMode.PER_QUERY:
                 if q != self.num_queries:
                     raise ValueError(f"per-query CEC was built for {self.num_queries} BEV queries, got {q}")
-                return self.offset.to(query.dtype).unsqueeze(0).expand(b, -1, -1, -1)
+                return self.offset.unsqueeze(0).expand(b, -1, -1, -1)
             case CECMode.PREDICTED:
                 if sampled is None:
                     raise ValueError("predicted CEC needs the sampled side features")
