@@ -150,3 +150,21 @@ def test_two_sequences_are_separate_scenes(scenes):
     m = evaluate_tracking(gt, results_from_predictions(preds, "tracking"))
     car = m.per_class["car"]
     assert car.gt == 3 * N and car.ids == 0 and car.amota == pytest.approx(1.0)
+
+
+def test_parallel_workers_give_the_same_metrics(scenes):
+    """Forked workers (per class / per class and threshold) change nothing in the numbers."""
+    from letvic.eval.metrics import evaluate_detection
+
+    scene = scenes.Scene("0001", N, [
+        scenes.Track("1", "car", scenes.straight(8.0, 2.0, 2.0, 0.0, range(N))),
+        scenes.Track("2", "pedestrian", scenes.straight(4.0, -6.0, 0.1, 0.1, range(N))),
+        scenes.Track("3", "bicycle", scenes.straight(-9.0, 3.0, 0.5, 0.0, range(N))),
+    ])
+    gt = build_ground_truth(scene.frames)
+    results = results_from_predictions(scenes.predict(scene, noise=0.4, drop={(N - 1, "2")}), "tracking")
+    serial, parallel = evaluate_tracking(gt, results), evaluate_tracking(gt, results, workers=2)
+    for cls in ("car", "pedestrian", "bicycle"):
+        assert serial.per_class[cls] == parallel.per_class[cls]
+    d1, d2 = evaluate_detection(gt, results), evaluate_detection(gt, results, workers=2)
+    assert d1.to_json()["per_class"] == d2.to_json()["per_class"]  # (NaN-safe comparison)

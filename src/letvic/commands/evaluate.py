@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -28,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="write metrics.json into DIR (default: next to the results file)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="processes for the devkit's accumulations (default: the CPUs available, "
+                             "at most 4); the metrics do not depend on it")
 
 
 def _fmt(v, spec: str = ".3f") -> str:
@@ -80,11 +84,17 @@ def run(args: argparse.Namespace) -> int:
     from letvic.eval.protocol import SPD_NUSCENES_V1
     from letvic.eval.results import ResultKind, read_results
 
+    from letvic.errors import ConfigError
+
     protocol = SPD_NUSCENES_V1
+    workers = args.workers if args.workers is not None else min(4, len(os.sched_getaffinity(0)))
+    if workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
     gt = ground_truth_from_spd(args.data, args.split, protocol)
     results = read_results(args.results, kind=args.kind, known_tokens=gt.sample_tokens, protocol=protocol)
-    detection = evaluate_detection(gt, results, protocol, classes=protocol.classes(results.kind.value))
-    tracking = evaluate_tracking(gt, results, protocol) if results.kind is ResultKind.TRACKING else None
+    detection = evaluate_detection(gt, results, protocol, classes=protocol.classes(results.kind.value),
+                                   workers=workers)
+    tracking = evaluate_tracking(gt, results, protocol, workers=workers) if results.kind is ResultKind.TRACKING else None
 
     summary = summary_json(detection, tracking)
     summary.update({

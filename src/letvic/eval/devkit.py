@@ -27,15 +27,18 @@ Range filtering is not done here (the algorithm layer does not do it): callers p
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
+import sklearn
 from nuscenes.eval.common.data_classes import EvalBoxes
 from nuscenes.eval.common.utils import center_distance
 from nuscenes.eval.detection.algo import accumulate, calc_ap, calc_tp
 from nuscenes.eval.detection.constants import DETECTION_NAMES
-from nuscenes.eval.detection.data_classes import DetectionBox
+from nuscenes.eval.detection.data_classes import DetectionBox, DetectionMetricData
 from nuscenes.eval.tracking.algo import TrackingEvaluation
 from nuscenes.eval.tracking.constants import AVG_METRIC_MAP, MOT_METRIC_MAP
 from nuscenes.eval.tracking.data_classes import TrackingBox, TrackingConfig, TrackingMetricData
@@ -59,6 +62,40 @@ LETVIC_NAME: Mapping[str, str] = {v: k for k, v in NUSCENES_NAME.items()}
 
 #: Our TP metric names in the devkit's spelling (attr_err is not reported: SPD has no attributes).
 TP_METRICS: tuple[str, ...] = ("trans_err", "scale_err", "orient_err", "vel_err")
+
+
+#: State of a forked worker process: set by :func:`_init_worker` from the parent's arguments.
+_WORKER_STATE: tuple = ()
+
+
+def _init_worker(*state) -> None:
+    global _WORKER_STATE
+    _WORKER_STATE = state
+
+
+def _parallel_map(fn: Callable, items: list, workers: int, state: tuple) -> list:
+    """``[fn(item) for item in items]`` with ``state`` available to ``fn`` as ``_WORKER_STATE``,
+    in up to ``workers`` forked processes (the state is inherited, not pickled; only the small
+    results come back). Serial when ``workers <= 1``, for one item, or where fork is unavailable."""
+    global _WORKER_STATE
+    if workers <= 1 or len(items) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        previous, _WORKER_STATE = _WORKER_STATE, state
+        try:
+            return [fn(item) for item in items]
+        finally:
+            _WORKER_STATE = previous
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(min(workers, len(items)), initializer=_init_worker, initargs=state) as pool:
+        return pool.map(fn, items, chunksize=1)
+
+
+@contextlib.contextmanager
+def _lean_sklearn():
+    """sklearn's own switches that skip its per-call input validation (the devkit calls
+    ``euclidean_distances`` once per frame and threshold; validation is most of that time).
+    The distances computed are unchanged."""
+    with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
+        yield
 
 
 def nuscenes_name(class_name: str) -> str:
@@ -109,12 +146,18 @@ def detection_eval_boxes(
     return eb
 
 
+def _detection_job(job: tuple[str, float]) -> DetectionMetricData:
+    gt_boxes, pred_boxes = _WORKER_STATE
+    return accumulate(gt_boxes, pred_boxes, job[0], center_distance, job[1])
+
+
 def run_detection(
     gt: Sequence[SampleBoxes],
     predictions: Mapping[str, SampleBoxes],
     ego: Mapping[str, np.ndarray],
     classes: Sequence[str],
     protocol: EvalProtocol,
+    workers: int = 1,
 ) -> dict[str, DetectionClassMetrics]:
     """Devkit detection metrics per class.
 
@@ -124,18 +167,21 @@ def run_detection(
         ego: sample token -> (3,) ego origin in the world.
         classes: our class names to score.
         protocol: thresholds and TP rules.
+        workers: processes for the (class, threshold) accumulations (1 = in this process).
     """
     tokens = [s.sample_token for s in gt]
     gt_boxes = detection_eval_boxes(gt, ego, is_gt=True)
     pred_list = [predictions.get(t) or SampleBoxes.empty(t) for t in tokens]
     pred_boxes = detection_eval_boxes(pred_list, ego, is_gt=False)
+    jobs = [(nuscenes_name(cls), float(th)) for cls in classes for th in protocol.dist_ths]
+    mds = dict(zip(jobs, _parallel_map(_detection_job, jobs, workers, (gt_boxes, pred_boxes))))
     out: dict[str, DetectionClassMetrics] = {}
     for cls in classes:
         nu = nuscenes_name(cls)
         aps: dict[float, float] = {}
         md_tp = None
         for th in protocol.dist_ths:
-            md = accumulate(gt_boxes, pred_boxes, nu, center_distance, th)
+            md = mds[(nu, float(th))]
             aps[float(th)] = float(calc_ap(md, protocol.min_recall, protocol.min_precision))
             if th == protocol.dist_th_tp:
                 md_tp = md
@@ -236,11 +282,23 @@ def _class_metrics(metrics: NuTrackingMetrics, class_name: str) -> TrackingClass
     return TrackingClassMetrics(**values)
 
 
+def _tracking_job(nu_name: str) -> dict:
+    """``TrackingEvaluation.accumulate`` of one class (serialized: it crosses process boundaries)."""
+    tracks_gt, tracks_pred, cfg = _WORKER_STATE
+    ev = TrackingEvaluation(
+        tracks_gt, tracks_pred, nu_name, cfg.dist_fcn_callable, cfg.dist_th_tp, cfg.min_recall,
+        num_thresholds=TrackingMetricData.nelem, metric_worst=cfg.metric_worst, verbose=False,
+    )
+    with _lean_sklearn():
+        return ev.accumulate().serialize()
+
+
 def run_tracking(
     gt: Sequence[GroundTruthFrame],
     predictions: Mapping[str, SampleBoxes],
     classes: Sequence[str],
     protocol: EvalProtocol,
+    workers: int = 1,
 ) -> tuple[dict[str, TrackingClassMetrics], TrackingClassMetrics]:
     """Devkit tracking metrics per class and over classes.
 
@@ -249,6 +307,7 @@ def run_tracking(
         predictions: range-filtered tracking predictions by sample token (missing = no boxes).
         classes: our tracking class names.
         protocol: thresholds and worst values.
+        workers: processes for the per-class accumulations (1 = in this process).
 
     Returns:
         (per-class metrics, metrics over classes: counts summed, the others averaged ignoring NaN,
@@ -257,13 +316,15 @@ def run_tracking(
     cfg = tracking_config(protocol, classes)  # sets the devkit globals before any TrackingBox
     tracks_gt, tracks_pred = build_tracks(gt, predictions)
     metrics = NuTrackingMetrics(cfg)
+    # biggest classes first, so that parallel workers finish together
+    counts = {c: sum(int(np.sum(f.class_name == c)) for f in gt) for c in classes}
+    order = sorted(classes, key=lambda c: -counts[c])
+    serialized = _parallel_map(_tracking_job, [nuscenes_name(c) for c in order], workers,
+                               (tracks_gt, tracks_pred, cfg))
+    mds = {c: TrackingMetricData.deserialize(d) for c, d in zip(order, serialized)}
     for cls in classes:
         nu = nuscenes_name(cls)
-        ev = TrackingEvaluation(
-            tracks_gt, tracks_pred, nu, cfg.dist_fcn_callable, cfg.dist_th_tp, cfg.min_recall,
-            num_thresholds=TrackingMetricData.nelem, metric_worst=cfg.metric_worst, verbose=False,
-        )
-        md = ev.accumulate()
+        md = mds[cls]
         # Aggregation of TrackingEval.evaluate: CLEAR metrics at the threshold of best MOTA.
         best = None if np.all(np.isnan(md.mota)) else int(np.nanargmax(md.mota))
         if best is not None:

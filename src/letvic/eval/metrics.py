@@ -214,7 +214,9 @@ def _filtered_inputs(gt, results, protocol: EvalProtocol, kind: str):
     return gt_frames, preds, missing
 
 
-def evaluate_detection(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, classes=None) -> DetectionMetrics:
+def evaluate_detection(
+    gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, classes=None, workers: int = 1
+) -> DetectionMetrics:
     """nuScenes detection metrics of ``results`` against ``gt``.
 
     Args:
@@ -224,6 +226,7 @@ def evaluate_detection(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, cl
         protocol: the evaluation protocol.
         classes: classes to score (default: the protocol's detection classes). Tracking results can
             only hold tracking classes, so the CLI scores them over ``protocol.tracking_classes``.
+        workers: processes for the devkit's accumulations (the result does not depend on it).
 
     Raises:
         DataFormatError: a results sample token is not a GT frame.
@@ -238,13 +241,15 @@ def evaluate_detection(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, cl
     gt_frames, preds, missing = _filtered_inputs(gt, results, protocol, "detection")
     per_class = devkit.run_detection(
         [f.as_sample_boxes() for f in gt_frames], preds, {f.sample_token: f.ego_translation for f in gt_frames},
-        classes, protocol,
+        classes, protocol, workers=workers,
     )
     return DetectionMetrics(protocol.name, per_class, len(gt_frames), missing, time.perf_counter() - start)
 
 
-def evaluate_tracking(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1) -> TrackingMetrics:
+def evaluate_tracking(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, workers: int = 1) -> TrackingMetrics:
     """nuScenes tracking metrics (tracking_nips_2019 algorithm) of tracking ``results``.
+
+    ``workers`` processes share the per-class accumulations (the result does not depend on it).
 
     Raises:
         ValueError: ``results`` is a detection results file.
@@ -257,7 +262,7 @@ def evaluate_tracking(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1) -> 
         raise ValueError("tracking metrics need a tracking results file (entries with tracking_id)")
     start = time.perf_counter()
     gt_frames, preds, missing = _filtered_inputs(gt, results, protocol, "tracking")
-    per_class, mean = devkit.run_tracking(gt_frames, preds, protocol.tracking_classes, protocol)
+    per_class, mean = devkit.run_tracking(gt_frames, preds, protocol.tracking_classes, protocol, workers=workers)
     return TrackingMetrics(protocol.name, per_class, mean, len(gt_frames), missing, time.perf_counter() - start)
 
 
