@@ -44,7 +44,8 @@ def test_rotated_shifted_previous_bev_lines_up():
     prev_bev = linear_field(cell_centres()).unsqueeze(0)  # features on the previous grid, (1, Q, 3)
     ref = aligned_reference_points(GRID, T)  # (1, Q, 2)
     loc = ref.view(1, -1, 1, 1, 1, 2)
-    sampled = ms_deform_attn(prev_bev.unsqueeze(2), torch.tensor([list(GRID.shape)]), loc, torch.ones(1, loc.shape[1], 1, 1, 1))
+    ones = torch.ones(1, loc.shape[1], 1, 1, 1)
+    sampled = ms_deform_attn(prev_bev.unsqueeze(2), torch.tensor([list(GRID.shape)]), loc, ones)
     # The same world point, expressed in the previous frame:
     pts = torch.cat([xy_curr.double(), torch.zeros(len(xy_curr), 1, dtype=torch.float64),
                      torch.ones(len(xy_curr), 1, dtype=torch.float64)], 1)
@@ -93,7 +94,8 @@ def test_no_previous_bev_uses_current_twice_and_shapes():
     ref = bev_reference_points(GRID)
     a = tsa(q, pos, GRID.shape, ref)
     b = tsa(q, pos, GRID.shape, ref, prev_bev=q)
-    c = tsa(q, pos, GRID.shape, ref, prev_bev=q, ref_prev=aligned_reference_points(GRID, motion(0.3, 4, 0).expand(2, 4, 4)))
+    moved = aligned_reference_points(GRID, motion(0.3, 4, 0).expand(2, 4, 4))
+    c = tsa(q, pos, GRID.shape, ref, prev_bev=q, ref_prev=moved)
     assert a.shape == q.shape
     torch.testing.assert_close(a, b)
     assert not torch.allclose(a, c)

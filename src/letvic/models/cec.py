@@ -93,4 +93,5 @@ def sample_level(level: Tensor, ref: Tensor) -> Tensor:
         (B, Q, C).
     """
     grid = (2.0 * ref.to(level.dtype) - 1.0).unsqueeze(2)  # (B, Q, 1, 2)
-    return F.grid_sample(level, grid, mode="bilinear", padding_mode="zeros", align_corners=False)[..., 0].transpose(1, 2)
+    out = F.grid_sample(level, grid, mode="bilinear", padding_mode="zeros", align_corners=False)  # (B, C, Q, 1)
+    return out[..., 0].transpose(1, 2)
