@@ -1,10 +1,11 @@
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import MultiPoint, Polygon
 
-from letvic.baselines.ab3dmot import giou_3d, iou_3d, pairwise_overlap
+from letvic.baselines.ab3dmot import giou_3d, iou3d, iou_3d, pairwise_overlap
 from letvic.geometry import Boxes3D
 
 
@@ -18,7 +19,10 @@ def reference(a: Boxes3D, b: Boxes3D) -> tuple[np.ndarray, np.ndarray]:
             pa, pb = Polygon(ca[i]), Polygon(cb[j])
             lo_a, hi_a = a.center[i, 2] - a.size[i, 2] / 2, a.center[i, 2] + a.size[i, 2] / 2
             lo_b, hi_b = b.center[j, 2] - b.size[j, 2] / 2, b.center[j, 2] + b.size[j, 2] / 2
-            inter = pa.intersection(pb).area * max(0.0, min(hi_a, hi_b) - max(lo_a, lo_b))
+            # a fixed-precision overlay: shapely's default one can return points for boxes with
+            # collinear edges at 45 degrees (e.g. two nested boxes sharing their long sides)
+            area = shapely.intersection(pa, pb, grid_size=1e-12).area
+            inter = area * max(0.0, min(hi_a, hi_b) - max(lo_a, lo_b))
             union = np.prod(a.size[i]) + np.prod(b.size[j]) - inter
             hull = MultiPoint([tuple(p) for p in np.concatenate([ca[i], cb[j]])]).convex_hull.area
             enclosing = hull * (max(hi_a, hi_b) - min(lo_a, lo_b))
@@ -110,9 +114,10 @@ def test_large_world_coordinates():
     np.testing.assert_allclose(giou_3d(a_far, b_far), giou_3d(a, b), atol=1e-6)
 
 
-def test_many_pairs_are_chunked_consistently():
+def test_many_pairs_are_chunked_consistently(monkeypatch):
     rng = np.random.default_rng(5)
-    a, b = random_boxes(rng, 70, spread=6.0), random_boxes(rng, 40, spread=6.0)  # 2800 pairs > one chunk
+    a, b = random_boxes(rng, 70, spread=6.0), random_boxes(rng, 40, spread=6.0)
+    monkeypatch.setattr(iou3d, "_CHUNK", 97)  # 2800 pairs in many uneven blocks
     full = giou_3d(a, b)
     rows = np.vstack([giou_3d(a.select(np.array([i])), b) for i in range(0, 70, 7)])
     np.testing.assert_allclose(full[::7], rows, atol=1e-12)
@@ -142,3 +147,11 @@ def test_grid_aligned_pairs_match_shapely(pair):
     np.testing.assert_allclose(giou_3d(a, b), giou_ref, atol=1e-9)
     np.testing.assert_allclose(giou_3d(b, a), giou_3d(a, b).T, atol=1e-12)
     assert -1.0 <= giou_3d(a, b)[0, 0] <= 1.0 + 1e-12
+
+
+def test_nested_boxes_sharing_edges_at_45_degrees():
+    # shapely's default overlay returns two points here (area 0); the answer is the small box
+    a = Boxes3D([[-1.5, -1.5, 0.0]], [[2.0, 1.5, 0.5]], [-np.pi / 4])
+    b = Boxes3D([[-1.5, -1.5, 0.0]], [[1.5, 1.5, 0.5]], [-np.pi / 4])
+    assert iou_3d(a, b)[0, 0] == pytest.approx(0.75)
+    assert giou_3d(a, b)[0, 0] == pytest.approx(0.75)

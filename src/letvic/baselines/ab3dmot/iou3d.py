@@ -5,11 +5,13 @@ its height. For every pair (a_i, b_j):
 
 - the ground-plane intersection is the convex polygon of: a's corners inside b, b's corners inside
   a, and the crossings of a's edges with b's edges; its area is the shoelace area of those points
-  sorted by angle about their mean;
+  sorted by angle about their mean (only pairs whose circumscribed circles meet are clipped; the
+  others have no intersection);
 - the intersection volume is that area times the overlap of the two height intervals;
 - the GIoU (Rezatofighi et al. 2019, in 3-D as AB3DMOT uses it) is
   ``IoU - (C - U) / C`` with U the union volume and C the volume of the enclosing shape: the convex
-  hull of both boxes' ground-plane corners extruded from the lowest bottom to the highest top.
+  hull of both boxes' ground-plane corners (Andrew's monotone chain on the 8 corners, run for all
+  pairs at once) extruded from the lowest bottom to the highest top.
 
 GIoU lies in (-1, 1]: 1 for identical boxes, below 0 for disjoint ones (the further apart, the
 closer to -1), so it still ranks pairs that do not overlap. All pairs are evaluated at once, in
@@ -24,8 +26,8 @@ import numpy as np
 
 from letvic.geometry.boxes import Boxes3D
 
-#: largest number of box pairs evaluated in one vectorised block (~20 MB of temporaries)
-_CHUNK = 2048
+#: largest number of box pairs evaluated in one vectorised block (a few MB per temporary array)
+_CHUNK = 8192
 #: geometric tolerance in metres for "on the edge" / "the same point" tests
 _EPS = 1e-9
 
@@ -84,12 +86,44 @@ def _convex_intersection_area(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     return np.where(count >= 3, area, 0.0)
 
 
-def _convex_hull_area(points: np.ndarray) -> np.ndarray:
-    """Area of the convex hull of K points per set, for P sets at once.
+def _chain_twice_area(points: np.ndarray) -> np.ndarray:
+    """Twice the signed area swept by one monotone chain (Andrew's algorithm) of sorted points.
 
-    A directed edge i -> j of two distinct points is a counter-clockwise hull edge when every point
-    lies left of or on the line through it, and the points on that line lie on the segment itself
-    (so that collinear hull points give one maximal edge). Coincident points count once (the first).
+    Builds, for every set at once, the chain that turns strictly left (points are pushed on a
+    stack; the top is popped while it does not make a left turn with the new point) and returns
+    the sum of ``h_i X h_{i+1}`` over its edges.
+
+    Args:
+        points: (P, K, 2) points of each set, already in the chain's order.
+
+    Returns:
+        (P,) twice the chain's contribution to the shoelace area.
+    """
+    P, K, _ = points.shape
+    rows = np.arange(P)
+    stack = np.zeros_like(points)
+    size = np.zeros(P, dtype=np.int64)
+    for k in range(K):
+        p = points[:, k]
+        for _ in range(k):  # at most k pops
+            a = stack[rows, np.maximum(size - 2, 0)]
+            b = stack[rows, np.maximum(size - 1, 0)]
+            pop = (size >= 2) & (_cross(b - a, p - a) <= 0.0)
+            if not pop.any():
+                break
+            size -= pop
+        stack[rows, size] = p
+        size += 1
+    edge = _cross(stack[:, :-1], stack[:, 1:])  # (P, K - 1)
+    return (edge * (np.arange(1, K)[None, :] < size[:, None])).sum(axis=1)
+
+
+def _convex_hull_area(points: np.ndarray) -> np.ndarray:
+    """Area of the convex hull of K points per set, for P sets at once (Andrew's monotone chain).
+
+    The points are sorted by (x, y); the lower hull is the left-turning chain from the first to the
+    last point, the upper hull the one back. Near-collinear or coincident points may be kept or
+    dropped by rounding, which changes the area only by the (vanishing) triangles they span.
 
     Args:
         points: (P, K, 2) points in metres.
@@ -97,23 +131,11 @@ def _convex_hull_area(points: np.ndarray) -> np.ndarray:
     Returns:
         (P,) hull areas in square metres.
     """
-    K = points.shape[1]
-    x, y = points[..., 0], points[..., 1]
-    # cross[p, a, b] = x_a X x_b; the (i, j, k) sum below expands (x_j - x_i) X (x_k - x_i)
-    # without (P, K, K, K, 2) temporaries
-    cross = x[:, :, None] * y[:, None, :] - y[:, :, None] * x[:, None, :]  # (P, K, K)
-    length = np.linalg.norm(points[:, None, :, :] - points[:, :, None, :], axis=-1)  # (P, i, j): |x_j - x_i|
-    earlier = np.tril(np.ones((K, K), dtype=bool), k=-1)  # earlier[i, j]: j < i
-    canonical = ~((length < _EPS) & earlier[None]).any(axis=2)  # (P, K): no earlier duplicate
-    # side[p, i, j, k] = (x_j - x_i) X (x_k - x_i): > 0 when k is left of the line i -> j
-    side = cross[:, None, :, :] + cross[:, :, :, None] + cross.transpose(0, 2, 1)[:, :, None, :]
-    tol = (_EPS * np.maximum(length, _EPS))[..., None]  # a distance of _EPS from the line
-    # a point on the line lies on the segment when it is no further than |x_j - x_i| from both ends
-    edge_len = length[:, :, :, None] + _EPS
-    on_segment = (length[:, :, None, :] <= edge_len) & (length[:, None, :, :] <= edge_len)
-    good_k = (side > tol) | ((side >= -tol) & on_segment)
-    is_edge = good_k.all(axis=-1) & (length >= _EPS) & canonical[:, :, None] & canonical[:, None, :]
-    return 0.5 * (cross * is_edge).sum(axis=(1, 2))
+    order = np.lexsort((points[..., 1], points[..., 0]), axis=-1)  # by x, then y
+    pts = np.take_along_axis(points, order[..., None], axis=1)
+    P = pts.shape[0]
+    both = _chain_twice_area(np.concatenate([pts, pts[:, ::-1]], axis=0))  # lower and upper hull at once
+    return 0.5 * (both[:P] + both[P:])
 
 
 @dataclass(frozen=True)
@@ -160,14 +182,21 @@ def pairwise_overlap(a: Boxes3D, b: Boxes3D) -> PairwiseOverlap:
     ia, ib = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
     ia, ib = ia.reshape(-1), ib.reshape(-1)
     ca, cb = a.corners_bev(), b.corners_bev()  # (N, 4, 2), (M, 4, 2)
-    area = np.empty(n * m)
+    # only pairs whose circumscribed circles meet can intersect in the ground plane
+    radius_a = 0.5 * np.hypot(a.size[:, 0], a.size[:, 1])
+    radius_b = 0.5 * np.hypot(b.size[:, 0], b.size[:, 1])
+    gap = np.linalg.norm(a.center[ia, :2] - b.center[ib, :2], axis=1)
+    near = np.flatnonzero(gap <= radius_a[ia] + radius_b[ib] + 1e-6)
+    area = np.zeros(n * m)
     hull = np.empty(n * m)
     for start in range(0, n * m, _CHUNK):
         sl = slice(start, start + _CHUNK)
         origin = a.center[ia[sl], None, :2]  # work near the origin: world coordinates can be large
-        pa, pb = ca[ia[sl]] - origin, cb[ib[sl]] - origin
-        area[sl] = _convex_intersection_area(pa, pb)
-        hull[sl] = _convex_hull_area(np.concatenate([pa, pb], axis=1))
+        hull[sl] = _convex_hull_area(np.concatenate([ca[ia[sl]] - origin, cb[ib[sl]] - origin], axis=1))
+    for start in range(0, near.size, _CHUNK):
+        idx = near[start : start + _CHUNK]
+        origin = a.center[ia[idx], None, :2]
+        area[idx] = _convex_intersection_area(ca[ia[idx]] - origin, cb[ib[idx]] - origin)
     area, hull = area.reshape(n, m), hull.reshape(n, m)
 
     bottom_a = (a.center[:, 2] - a.size[:, 2] / 2)[:, None]
