@@ -143,6 +143,7 @@ def test_empty_frames_need_no_frame_name_or_pose():
     assert len(tracker.step(Detections.empty("vehicle_lidar"))) == 0  # no pose needed: nothing to move
     sensor = AB3DMOT()
     boxes = [[0.0, 0.0, 0.0]]
+    assert sensor.step(Detections.empty()).boxes.frame == "vehicle_lidar"  # fixes no frame yet
     for k in range(3):
         sensor.step(dets(boxes, [0.0], frame="infrastructure_lidar"))
     out = sensor.step(Detections.empty())  # default frame name "vehicle_lidar": not a frame change

@@ -208,10 +208,8 @@ class AB3DMOT:
 
     def _to_tracking_frame(self, detections: Detections, T_world_from_sensor: np.ndarray | None) -> Detections:
         world = self.config.tracking_frame is TrackingFrame.WORLD
-        if len(detections) == 0:  # nothing to move: any frame name and no pose will do
-            frame = "world" if world else (self._frame or detections.boxes.frame)
-            self._frame = frame
-            return Detections.empty(frame)
+        if len(detections) == 0:  # nothing to move: any frame name and no pose will do (and none is fixed)
+            return Detections.empty("world" if world else (self._frame or detections.boxes.frame))
         if world and detections.boxes.frame != "world":
             if T_world_from_sensor is None:
                 raise ValueError(
@@ -246,6 +244,7 @@ class AB3DMOT:
         cfg = self.config
         detections = self._to_tracking_frame(detections, T_world_from_sensor)
         detections = detections.select(detections.scores >= cfg.min_score)
+        frame = detections.boxes.frame  # the tracking frame (the tracks' frame whenever there are tracks)
         for name in set(detections.class_names.tolist()):
             cfg.params_of(name)  # fail early on an unknown class
         self.frame_count += 1
@@ -263,7 +262,7 @@ class AB3DMOT:
             params = cfg.params_of(name)
             det_idx = np.flatnonzero(detections.class_names == name)
             trks = [t for t in self._tracks if t.class_name == name]
-            predicted = _boxes_of(trks, self._frame, cfg.frame_interval_s)
+            predicted = _boxes_of(trks, frame, cfg.frame_interval_s)
             aff = affinity(detections.boxes.select(det_idx), predicted, params.metric)
             result = associate(aff, params.threshold, params.matcher)
             for d, t in result.matches:
@@ -287,7 +286,7 @@ class AB3DMOT:
         self._tracks = [t for t in self._tracks if t.time_since_update < cfg.params_of(t.class_name).max_age]
         reported.sort(key=lambda t: t.track_id)
         return TrackedObjects(
-            _boxes_of(reported, self._frame, cfg.frame_interval_s),
+            _boxes_of(reported, frame, cfg.frame_interval_s),
             np.array([t.class_name for t in reported], dtype=object),
             np.array([t.score for t in reported]),
             np.array([t.track_id for t in reported], dtype=np.int64),
