@@ -242,3 +242,15 @@ def test_random_streams_keep_invariants():
                 assert class_of_id.setdefault(tid, name) == name  # an id never changes class
             assert all(t.time_since_update < 4 for t in tracker.tracks)  # max_age is at most 4
             assert tracker.num_tracks_started >= len(tracker.tracks)
+
+
+def test_heading_flipped_for_one_frame_keeps_the_track():
+    tracker = AB3DMOT()
+    for k in range(8):
+        yaw = 0.2 + (np.pi if k == 4 else 0.0)  # the detector flips the heading once
+        out = tracker.step(dets([[k * np.cos(0.2), k * np.sin(0.2), 0.0]], [yaw]))
+        if k >= 2:
+            assert out.track_ids.tolist() == [1]
+            assert abs(np.cos(out.boxes.yaw[0] - 0.2)) > 0.99  # along the heading line, never across it
+    assert len(tracker.tracks) == 1
+    assert out.boxes.velocity[0] @ [np.cos(0.2), np.sin(0.2)] == pytest.approx(10.0, abs=0.5)
