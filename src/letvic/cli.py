@@ -18,6 +18,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("letvic.commands.simulate", "simulate a cooperative LiDAR dataset and write it as V2X-Seq-SPD"),
     "show": ("letvic.commands.show", "draw a bird's-eye view of one cooperative frame to a PNG"),
     "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
+    "train": ("letvic.commands.train", "train LET-VIC / LET-V on an SPD root (single process or torchrun)"),
+    "track": ("letvic.commands.track", "track an SPD split with a checkpoint and write results files"),
 }
 
 

@@ -1,0 +1,53 @@
+"""Track an SPD split with a trained checkpoint; writes nuScenes-format tracking and detection results.
+
+Example:
+  letvic track --checkpoint models/letvic_small.safetensors --data sim/benchmark --split val \
+      --latency-frames 2 --out results/letvic_200ms.json
+writes results/letvic_200ms.json (tracking) and results/letvic_200ms.detection.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.add_argument("--checkpoint", required=True, help="weights file written by letvic train (.safetensors)")
+    p.add_argument("--data", required=True, help="SPD root")
+    p.add_argument("--split", default="val", help="train, val, test or all (default val)")
+    p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
+    p.add_argument("--latency-convention", default="letvic", choices=["letvic", "dair"])
+    p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def detection_path(tracking_path):
+    """Where the detection twin of a tracking results file goes: NAME.detection.json."""
+    from pathlib import Path
+
+    p = Path(tracking_path)
+    return p.with_name(p.stem + ".detection" + (p.suffix or ".json"))
+
+
+def run(args: argparse.Namespace) -> int:
+    from letvic.data.latency import LatencyConvention
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.engine.distributed import pick_device
+    from letvic.engine.inference import track_dataset
+    from letvic.engine.trainer import load_model
+    from letvic.eval.results import results_from_predictions, write_results
+
+    device = pick_device(args.device)
+    model = load_model(args.checkpoint, device)
+    split = None if args.split == "all" else args.split
+    ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
+                    latency_convention=LatencyConvention.parse(args.latency_convention))
+    run_ = track_dataset(model, ds, progress=not args.no_progress)
+    tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
+    detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
+    print(f"tracked {run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on "
+          f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}")
+    print(f"wrote {tracking} and {detection}")
+    return 0

@@ -1,0 +1,86 @@
+"""Inference over a dataset: every sequence streamed through ``LETVIC.step`` with the score lifecycle.
+
+Produces per-frame :class:`~letvic.eval.results.FramePredictions` for both results files:
+tracking (the reported tracks with their ids) and detection (every query above a low score, the
+detector's view for mAP). A frame whose infrastructure sweep is missing runs vehicle-only (the
+model's own fallback) and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from letvic.data.spd_reader import SPDDataset
+from letvic.eval.results import FramePredictions
+from letvic.models.box_coder import tensor_to_boxes
+from letvic.models.letvic import LETVIC, StepOutput
+from letvic.models.lifecycle import Lifecycle
+
+
+@dataclass
+class InferenceRun:
+    """What :func:`track_dataset` produced.
+
+    Attributes:
+        tracking: per-frame reported tracks (track ids unique per sequence: "<sequence>_<id>").
+        detection: per-frame scored boxes of all queries above ``min_detection_score``.
+        frames: frames processed. vehicle_only_frames: frames without an infrastructure sweep.
+        seconds: wall time of the model steps (excluding data reading).
+    """
+
+    tracking: list[FramePredictions] = field(default_factory=list)
+    detection: list[FramePredictions] = field(default_factory=list)
+    frames: int = 0
+    vehicle_only_frames: int = 0
+    seconds: float = 0.0
+
+    @property
+    def ms_per_frame(self) -> float:
+        return 1000.0 * self.seconds / max(1, self.frames)
+
+
+def _detections(out: StepOutput, classes: tuple[str, ...], min_score: float, max_boxes: int):
+    scores = out.scores.detach().float()
+    order = torch.argsort(scores, descending=True)[:max_boxes]
+    order = order[scores[order] >= min_score]
+    boxes = tensor_to_boxes(out.boxes[order].detach().float(), "vehicle_lidar")
+    labels = out.labels[order].cpu().numpy()
+    return boxes, np.array([classes[i] for i in labels], dtype=object), scores[order].cpu().numpy()
+
+
+@torch.no_grad()
+def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min_detection_score: float = 0.05,
+                  max_detections: int = 300) -> InferenceRun:
+    """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence."""
+    model.eval()
+    lifecycle = Lifecycle(model.cfg.tracking)
+    classes = model.cfg.classes
+    run = InferenceRun()
+    total = len(dataset)
+    bar = tqdm(total=total, desc="track", unit="frame", disable=not progress, dynamic_ncols=True)
+    for seq, indices in dataset.sequences().items():
+        state = model.initial_state()
+        for index in indices:
+            frame = dataset[index]
+            t0 = time.perf_counter()
+            out = model.step(frame, state, lifecycle)
+            run.seconds += time.perf_counter() - t0
+            state = out.state
+            run.frames += 1
+            run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
+            objs = out.tracked_objects()
+            pose = frame.vehicle.T_world_from_lidar
+            run.tracking.append(FramePredictions(
+                frame.frame_id, objs.boxes, np.array([classes[i] for i in objs.labels], dtype=object), objs.scores,
+                pose, np.array([f"{seq}_{i}" for i in objs.track_ids], dtype=object)))
+            boxes, names, scores = _detections(out, classes, min_detection_score, max_detections)
+            run.detection.append(FramePredictions(frame.frame_id, boxes, names, scores, pose))
+            bar.update(1)
+            bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
+    bar.close()
+    return run

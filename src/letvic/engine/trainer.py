@@ -1,0 +1,280 @@
+"""``letvic train``: the training loop, single process or under torchrun (DistributedDataParallel).
+
+One optimiser step per clip (the release trains 1 sample per GPU): the clip's frames go through
+``LETVIC.step`` with the :class:`~letvic.models.criterion.ClipMatcher` as identity assigner, the
+clip loss is back-propagated, gradients clipped, AdamW steps, the warm-up cosine schedule advances.
+Under torchrun each rank takes its share of clips (DistributedSampler) and DDP averages gradients.
+
+A run folder holds ``config.json`` (the resolved configuration), ``log.jsonl`` + ``tensorboard/``,
+``last.safetensors`` + ``last.state.pt`` (weights, and optimiser / scheduler / RNG / data position
+for ``--resume``), and ``final.safetensors``. Only rank 0 writes. All writes are atomic.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.utils.data
+from torch import nn
+from tqdm.auto import tqdm
+
+from letvic.data.spd_reader import SPDDataset
+from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
+from letvic.engine.clips import ClipConfig, ClipDataset, first_item
+from letvic.engine.distributed import DistInfo, all_reduce_mean, init_distributed
+from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler
+from letvic.engine.run_log import RunLog
+from letvic.errors import ConfigError, LetvicError
+from letvic.models.config import ModelConfig, preset
+from letvic.models.criterion import ClipMatcher
+from letvic.models.letvic import LETVIC
+from letvic.overrides import apply_overrides, from_dict, to_dict
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything ``letvic train`` needs; ``--set`` overrides any key (e.g. ``model.encoder.num_layers=2``).
+
+    Attributes:
+        preset: the model preset the ``model`` section starts from (recorded for the record).
+        model: the model configuration.
+        clips: clip length, latency set, augmentation.
+        optim: optimiser and schedule.
+        epochs: passes over the training clips (ignored when ``max_iters`` > 0).
+        max_iters: total optimiser steps (0: ``epochs`` x clips per rank).
+        train_split / val_split: split names of the SPD root ("" for val: no validation).
+        val_every: validate every this many steps (0: only at the end).
+        val_latency_frames: infrastructure delay used for validation.
+        checkpoint_every: write ``last`` every this many steps.
+        log_every: write a train log record every this many steps.
+        num_workers: DataLoader worker processes.
+        seed: seeds model init, dropout / query-interaction randomness and the clip draws.
+        bf16: bfloat16 autocast for the forward.
+        device: "auto", "cpu", "cuda", "cuda:1".
+    """
+
+    preset: str = "small"
+    model: ModelConfig = field(default_factory=lambda: preset("small"))
+    clips: ClipConfig = field(default_factory=ClipConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    epochs: int = 20
+    max_iters: int = 0
+    train_split: str = "train"
+    val_split: str = "val"
+    val_every: int = 0
+    val_latency_frames: int = 0
+    checkpoint_every: int = 200
+    log_every: int = 10
+    num_workers: int = 2
+    seed: int = 0
+    bf16: bool = False
+    device: str = "auto"
+
+    @classmethod
+    def for_preset(cls, name: str, overrides: list[str] = ()) -> TrainConfig:
+        """Defaults for a model preset, then ``--set`` overrides (keys like ``model.decoder.num_queries``)."""
+        cfg = cls(preset=name, model=preset(name))
+        if name == "tiny":
+            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=10), checkpoint_every=50)
+        elif name == "small":
+            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100))
+        return apply_overrides(cfg, list(overrides))
+
+
+class ClipForward(nn.Module):
+    """The whole clip as one ``forward`` (what DDP wraps): frames through ``step`` -> clip loss."""
+
+    def __init__(self, model: LETVIC) -> None:
+        super().__init__()
+        self.model = model
+        self.matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
+
+    def forward(self, clip) -> tuple[torch.Tensor, dict[str, float]]:
+        self.matcher.start_clip()
+        state = self.model.initial_state()
+        for frame in clip.frames:
+            state = self.model.step(frame, state, self.matcher).state
+        loss = self.matcher.clip_loss()
+        stats = {"loss_cls": float(loss.cls.sum().detach()), "loss_box": float(loss.box.sum().detach()),
+                 "num_gt": float(sum(f.num_gt for f in loss.frames))}
+        return loss.total, stats
+
+
+def _rng_state() -> dict:
+    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def _set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(("MT19937", np.asarray(state["numpy"], dtype=np.uint32), 0, 0, 0.0))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
+    """A model from a weights file written by training (its config travels in the metadata)."""
+    tensors, meta = load_weights(path)
+    if "model" not in meta:
+        raise ConfigError(f"{path}: checkpoint metadata has no 'model' configuration")
+    model = LETVIC(from_dict(ModelConfig, meta["model"]))
+    model.load_state_dict(tensors)
+    return model.to(device)
+
+
+@dataclass
+class TrainResult:
+    """What a call of :func:`train` reports (``model`` is the trained model, in train mode)."""
+
+    model: LETVIC
+    run_dir: Path
+    steps: int
+    seconds: float
+    losses: list[float]
+    final_weights: Path
+    val_metrics: dict | None = None
+
+
+def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict:
+    """Track the validation split and evaluate it (mAP, AMOTA, AMOTP, MOTA, IDS, ms per frame)."""
+    from letvic.engine.inference import track_dataset
+    from letvic.eval.ground_truth import ground_truth_from_spd
+    from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json
+    from letvic.eval.results import results_from_predictions
+
+    ds = SPDDataset(data, split=cfg.val_split, latency_frames=cfg.val_latency_frames,
+                    latency_convention=cfg.clips.latency_convention)
+    run = track_dataset(model, ds, progress=False)
+    gt = ground_truth_from_spd(data, cfg.val_split)
+    det = evaluate_detection(gt, results_from_predictions(run.detection, "detection"))
+    trk = evaluate_tracking(gt, results_from_predictions(run.tracking, "tracking"))
+    model.train()
+    summary = summary_json(det, trk)
+    return {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
+
+
+def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
+          stop_after: int | None = None) -> TrainResult:
+    """Train on ``data`` (an SPD root) into run folder ``out``.
+
+    Args:
+        resume: continue from ``out/last.*`` (same optimiser, schedule, RNG and data position).
+        stop_after: stop (with a checkpoint) after this many steps of this call - for tests and
+            time-boxed sessions; the run can be resumed later.
+    """
+    data, out = Path(data), Path(out)
+    info: DistInfo = init_distributed(cfg.device)
+    if resume:
+        saved = out / "config.json"
+        if not saved.is_file():
+            raise ConfigError(f"--resume: {saved} not found (nothing to resume in {out})")
+        cfg = from_dict(TrainConfig, json.loads(saved.read_text()))
+    torch.manual_seed(cfg.seed)
+    model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
+    forward = ClipForward(model)
+    wrapped: nn.Module = forward
+    if info.distributed:
+        wrapped = nn.parallel.DistributedDataParallel(
+            forward, device_ids=None, find_unused_parameters=True)  # inputs are numpy clips: nothing to move
+
+    dataset = ClipDataset(data, cfg.train_split, cfg.clips, seed=cfg.seed)
+    if len(dataset) == 0:
+        raise ConfigError(f"{data}: split {cfg.train_split!r} has no clip of {cfg.clips.length} frames")
+    sampler = torch.utils.data.DistributedSampler(dataset, num_replicas=info.world_size, rank=info.rank,
+                                                  shuffle=True, seed=cfg.seed, drop_last=True)
+    per_epoch = len(sampler)
+    total = cfg.max_iters if cfg.max_iters > 0 else cfg.epochs * per_epoch
+    optimizer = build_optimizer(model.named_parameters(), cfg.optim)
+    scheduler = build_scheduler(optimizer, total, cfg.optim)
+
+    step, epoch, pos, losses = 0, 0, 0, []
+    if resume:
+        tensors, _ = load_weights(out / "last.safetensors")
+        model.load_state_dict(tensors)
+        st = load_training_state(out / "last.state.pt")
+        optimizer.load_state_dict(st["optimizer"])
+        scheduler.load_state_dict(st["scheduler"])
+        _set_rng_state(st["rng"])
+        step, epoch, pos, losses = st["step"], st["epoch"], st["position"], list(st["losses"])
+    log = RunLog(out, enabled=info.is_main)
+    if info.is_main:
+        (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))
+
+    def checkpoint(name: str) -> Path:
+        path = out / f"{name}.safetensors"
+        if info.is_main:
+            meta = {"model": to_dict(cfg.model), "preset": cfg.preset, "step": step}
+            save_weights(path, model.state_dict(), meta)
+            if name == "last":
+                save_training_state(out / "last.state.pt", {
+                    "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": _rng_state(),
+                    "step": step, "epoch": epoch, "position": pos, "losses": losses})
+        return path
+
+    start_time, done_this_call, val_metrics = time.perf_counter(), 0, None
+    bar = tqdm(total=total, initial=step, desc="train", unit="clip", disable=not (progress and info.is_main),
+               dynamic_ncols=True)
+    model.train()
+    stopped = False
+    while step < total and not stopped:
+        sampler.set_epoch(epoch)
+        dataset.set_epoch(epoch)
+        order = list(sampler)[pos:]
+        # a private generator keeps worker seeding off the global RNG, so a resumed run draws the same
+        # dropout / query-interaction randomness as an uninterrupted one
+        loader = torch.utils.data.DataLoader(dataset, batch_size=1, sampler=order, collate_fn=first_item,
+                                             num_workers=cfg.num_workers,
+                                             generator=torch.Generator().manual_seed(cfg.seed + epoch))
+        for clip in loader:
+            loss, stats = wrapped(clip)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = (nn.utils.clip_grad_norm_(model.parameters(), cfg.optim.grad_clip)
+                         if cfg.optim.grad_clip > 0 else torch.tensor(0.0))
+            optimizer.step()
+            scheduler.step()
+            step, pos, done_this_call = step + 1, pos + 1, done_this_call + 1
+            value = float(all_reduce_mean(loss.detach()))
+            losses.append(value)
+            bar.update(1)
+            rate = done_this_call / max(1e-9, time.perf_counter() - start_time)
+            bar.set_postfix(loss=f"{value:.3f}", clips_s=f"{rate * info.world_size:.2f}")
+            if step % cfg.log_every == 0 or step == total:
+                log.log(step, "train", {"loss": value, "lr": optimizer.param_groups[0]["lr"],
+                                        "grad_norm": float(grad_norm), "clips_per_s": rate * info.world_size,
+                                        **stats})
+            if cfg.val_every and step % cfg.val_every == 0 and step < total and info.is_main:
+                val_metrics = _validate(model, data, cfg)
+                log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
+            if step % cfg.checkpoint_every == 0:
+                checkpoint("last")
+            stopped = stop_after is not None and done_this_call >= stop_after
+            if step >= total or stopped:
+                break
+        else:
+            epoch, pos = epoch + 1, 0
+    bar.close()
+    checkpoint("last")
+    final = out / "final.safetensors"
+    if step >= total:
+        final = checkpoint("final")
+        if cfg.val_split and info.is_main and _has_split(data, cfg.val_split):
+            val_metrics = _validate(model, data, cfg)
+            log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
+    log.close()
+    return TrainResult(model, out, step, time.perf_counter() - start_time, losses, final, val_metrics)
+
+
+def _has_split(data: Path, split: str) -> bool:
+    """Whether the root has a non-empty split of that name (a root without one is not validated)."""
+    try:
+        return len(SPDDataset(data, split=split)) > 0
+    except LetvicError:
+        return False

@@ -1,0 +1,110 @@
+"""Training engine on the bundled fixture: CLI run, checkpoint round trip, exact resume, DDP on gloo."""
+
+import os
+import socket
+from pathlib import Path
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from letvic.cli import main
+from letvic.engine.checkpoint import load_weights
+from letvic.engine.distributed import shutdown_distributed
+from letvic.engine.run_log import read_log
+from letvic.engine.trainer import TrainConfig, load_model, train
+from letvic.models.letvic import LETVIC
+from letvic.models.lifecycle import Lifecycle
+from letvic.data.spd_reader import SPDDataset
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
+FAST = ["clips.length=2", "num_workers=0", "val_split=", "log_every=1", "checkpoint_every=1",
+        "clips.latency_frames=0,1"]
+
+
+def _cfg(extra=()):
+    return TrainConfig.for_preset("tiny", FAST + list(extra))
+
+
+def test_cli_two_steps_writes_run_folder(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["train", "--preset", "tiny", "--data", str(FIXTURE), "--out", str(out), "--no-progress",
+               *sum((["--set", s] for s in FAST + ["max_iters=2"]), [])])
+    assert rc == 0
+    assert "trained 2 steps" in capsys.readouterr().out
+    for name in ("config.json", "last.safetensors", "last.state.pt", "final.safetensors", "log.jsonl"):
+        assert (out / name).is_file(), name
+    recs = [r for r in read_log(out / "log.jsonl") if r["kind"] == "train"]
+    assert [r["step"] for r in recs] == [1, 2] and all(torch.isfinite(torch.tensor(r["loss"])) for r in recs)
+
+
+def test_checkpoint_reload_gives_identical_outputs(tmp_path):
+    result = train(FIXTURE, tmp_path / "run", _cfg(["max_iters=1"]), progress=False)
+    reloaded = load_model(result.final_weights)
+    _, meta = load_weights(result.final_weights)
+    assert meta["preset"] == "tiny" and meta["step"] == 1
+    frame = SPDDataset(FIXTURE)[0]
+    outs = []
+    for m in (result.model, reloaded):
+        m.eval()
+        with torch.no_grad():
+            outs.append(m.step(frame, m.initial_state(), Lifecycle(m.cfg.tracking)))
+    torch.testing.assert_close(outs[0].class_logits, outs[1].class_logits, rtol=0, atol=0)
+    torch.testing.assert_close(outs[0].box_codes, outs[1].box_codes, rtol=0, atol=0)
+
+
+def test_resume_continues_identically(tmp_path):
+    full = train(FIXTURE, tmp_path / "full", _cfg(["max_iters=4"]), progress=False)
+    part = train(FIXTURE, tmp_path / "part", _cfg(["max_iters=4"]), progress=False, stop_after=2)
+    assert part.steps == 2 and not (tmp_path / "part" / "final.safetensors").exists()
+    resumed = train(FIXTURE, tmp_path / "part", _cfg(), resume=True, progress=False)
+    assert resumed.steps == 4
+    assert resumed.losses == pytest.approx(full.losses, rel=1e-6, abs=1e-6)
+    a, b = full.model.state_dict(), resumed.model.state_dict()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6, msg=k)
+
+
+def test_resume_without_run_is_a_clear_error(tmp_path):
+    from letvic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="nothing to resume"):
+        train(FIXTURE, tmp_path / "none", _cfg(), resume=True, progress=False)
+
+
+def _ddp_worker(rank: int, port: int, out: str, queue) -> None:
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), WORLD_SIZE="2", RANK=str(rank),
+                      LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    try:
+        result = train(FIXTURE, out, _cfg(["max_iters=2", "device=cpu"]), progress=False)
+        flat = torch.cat([p.detach().flatten() for p in result.model.parameters()])
+        queue.put((rank, flat.numpy().copy(), result.losses))
+    finally:
+        shutdown_distributed()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ddp_two_processes_train_the_same_weights(tmp_path):
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    port = _free_port()
+    procs = [ctx.Process(target=_ddp_worker, args=(r, port, str(tmp_path / "ddp"), queue)) for r in range(2)]
+    for p in procs:
+        p.start()
+    got = dict((r, (w, l)) for r, w, l in (queue.get(timeout=600) for _ in procs))
+    for p in procs:
+        p.join(timeout=60)
+        assert p.exitcode == 0
+    torch.testing.assert_close(torch.from_numpy(got[0][0]), torch.from_numpy(got[1][0]), rtol=0, atol=0)
+    assert got[0][1] == got[1][1]  # the logged (all-reduced) losses agree
+    torch.manual_seed(0)  # the trainer seeds with cfg.seed (0) before building the model
+    init = LETVIC(_cfg().model)
+    flat0 = torch.cat([p.detach().flatten() for p in init.parameters()])
+    assert not torch.equal(flat0, torch.from_numpy(got[0][0]))  # they did train
+    assert (tmp_path / "ddp" / "final.safetensors").is_file()
