@@ -64,39 +64,54 @@ def test_windowed_cast_equals_brute_force(fan):
     kw = dict(azimuth_fov_deg=100.0, pitch_deg=12.0, height_m=6.0, beams=24) if fan else dict(height_m=1.9)
     grid = _grid(**kw)
     rng = np.random.default_rng(3)
-    n = 25
+    n, m = 25, 12
     centers = np.column_stack([rng.uniform(-40, 40, n), rng.uniform(-40, 40, n), np.zeros(n)])
+    cyl_xy = np.column_stack([rng.uniform(-30, 30, m), rng.uniform(-30, 30, m)])
     if fan:
         centers[:, 0] = np.abs(centers[:, 0]) + 3
+        cyl_xy[:, 0] = np.abs(cyl_xy[:, 0]) + 3
     sizes = np.column_stack([rng.uniform(0.5, 12, n), rng.uniform(0.5, 3, n), rng.uniform(1, 4, n)])
     centers[:, 2] = -grid.height_m + sizes[:, 2] / 2
     yaws = rng.uniform(-np.pi, np.pi, n)
-    sweep = _cast(grid, centers, sizes, yaws)
-    # brute force: every ray against every box
+    radius = rng.uniform(0.1, 2.0, m)
+    z0 = -grid.height_m + rng.uniform(0.0, 3.0, m)
+    z1 = z0 + rng.uniform(1.0, 8.0, m)
+    cyl = (cyl_xy, radius, z0, z1, np.full(m, 0.4))
+    sweep = _cast(grid, centers, sizes, yaws, cyl=cyl)
+    # brute force: every ray against every object
     d = grid.dirs
     dz = d[..., 2]
     depth = np.where(dz < 0, -grid.height_m / np.where(dz < 0, dz, -1), np.inf)
     ident = np.where(np.isfinite(depth), GROUND_ID, NO_HIT)
-    for i in range(n):
-        t, _ = _hit_box(d, centers[i], sizes[i] / 2, yaws[i])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hits = [_hit_box(d, centers[i], sizes[i] / 2, yaws[i])[0] for i in range(n)]
+        hits += [_hit_cylinder(d, cyl_xy[j], radius[j], z0[j], z1[j])[0] for j in range(m)]
+    for k, t in enumerate(hits):
         closer = t < depth
         depth = np.where(closer, t, depth)
-        ident = np.where(closer, i, ident)
+        ident = np.where(closer, k, ident)
     keep = depth < grid.config.max_range_m
     assert np.array_equal(np.sort(ident[keep]), np.sort(sweep.hit_id))
-    counts = np.bincount(ident[keep][ident[keep] >= 0], minlength=n)
-    assert np.array_equal(counts, sweep.box_points)
-    assert sweep.box_points.sum() > 50  # the scene is not trivially empty
+    counts = np.bincount(ident[keep][ident[keep] >= 0], minlength=n + m)
+    assert np.array_equal(counts[:n], sweep.box_points)
+    assert sweep.box_points.sum() > 50 and counts[n:].sum() > 20  # the scene is not trivially empty
 
 
+@np.errstate(divide="ignore", invalid="ignore")
 def test_cylinder_side_and_top():
-    d = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    d = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [np.cos(0.3), np.sin(0.3), 0.0]])
     t, cos = _hit_cylinder(d, np.array([5.0, 0.0]), 0.5, -1.0, 1.0)
     assert t[0] == pytest.approx(4.5)
     assert cos[0] == pytest.approx(1.0)
     assert np.isinf(t[1])
-    t, _ = _hit_cylinder(d, np.array([0.0, 0.0]) + 0.1, 0.5, -3.0, -1.0)  # directly above the cylinder
+    assert np.isinf(t[2])  # passes beside it
+    t, cos = _hit_cylinder(d, np.array([0.0, 0.0]) + 0.1, 0.5, -3.0, -1.0)  # directly above the cylinder
     assert t[1] == pytest.approx(1.0)
+    assert cos[1] == pytest.approx(1.0)
+    # grazing incidence has a small cosine
+    d = np.array([[np.cos(0.099), np.sin(0.099), 0.0]])
+    t, cos = _hit_cylinder(d, np.array([5.0, 0.0]), 0.5, -1.0, 1.0)
+    assert np.isfinite(t[0]) and cos[0] < 0.3
 
 
 def test_dropout_and_range_noise():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from letvic.sim.world import Intersection, Path
+from letvic.sim.world import Intersection, Path, PathSet
 
 #: SPD type -> (mean l, w, h), (std l, w, h) in metres.
 SIZE_PRIORS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
@@ -133,32 +133,40 @@ class Traffic:
         f = (t - self.times[k]) / dt
         return (1 - f) * self.s[k] + f * self.s[k + 1]
 
+    @property
+    def path_set(self) -> PathSet:
+        """All paths packed for vectorised lookups (built once)."""
+        ps = self.__dict__.get("_path_set")
+        if ps is None:
+            ps = PathSet.of(self.paths)
+            self.__dict__["_path_set"] = ps
+        return ps
+
+    def _kinematics(self, t: float, which: np.ndarray | None = None):
+        """(present uids, xy (N, 2), yaw (N,), velocity (N, 2)) of the moving actors at time ``t``."""
+        h = 0.05
+        s0, s1, s2 = self._s_at(t - h), self._s_at(t), self._s_at(t + h)
+        present = np.flatnonzero(np.isfinite(s1)) if which is None else which[np.isfinite(s1[which])]
+        xy, yaw = self.path_set.pose(self.path_index[present], s1[present])
+        # speed along the path from a central (one-sided at the ends of presence) difference
+        a0, a2 = np.isfinite(s0[present]), np.isfinite(s2[present])
+        lo = np.where(a0, s0[present], s1[present])
+        hi = np.where(a2, s2[present], s1[present])
+        speed = (hi - lo) / np.maximum(h * a0 + h * a2, 1e-9)
+        vel = speed[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        return present, xy, yaw, vel
+
     def ego_pose(self, t: float) -> tuple[np.ndarray, float, np.ndarray]:
         """Ego (x, y) site position (metres), heading (radians) and velocity (2,) m/s at time ``t``."""
-        snap = self.snapshot(t, include_static=False)
-        i = int(np.flatnonzero(snap.uid == self.ego_uid)[0])
-        return snap.center[i, :2], float(snap.yaw[i]), snap.velocity[i]
+        present, xy, yaw, vel = self._kinematics(t, np.array([self.ego_uid]))
+        if len(present) == 0:
+            raise ValueError(f"the ego car is not in the scene at t = {t:.3f} s")
+        return xy[0], float(yaw[0]), vel[0]
 
     def snapshot(self, t: float, include_static: bool = True) -> Snapshot:
         """Every actor present at time ``t`` (seconds), with velocities from a central difference."""
-        h = 0.05
-        s0, s1, s2 = self._s_at(t - h), self._s_at(t), self._s_at(t + h)
-        present = np.flatnonzero(np.isfinite(s1))
-        centers = np.zeros((len(present), 3))
-        yaws = np.zeros(len(present))
-        vel = np.zeros((len(present), 2))
-        for pi in np.unique(self.path_index[present]):
-            out = np.flatnonzero(self.path_index[present] == pi)
-            sel = present[out]
-            xy, yaw = self.paths[pi].pose(s1[sel])
-            # speed along the path from a central (one-sided at the ends of presence) difference
-            a = np.where(np.isfinite(s0[sel]), s0[sel], s1[sel])
-            b = np.where(np.isfinite(s2[sel]), s2[sel], s1[sel])
-            span = np.where(np.isfinite(s0[sel]), h, 0.0) + np.where(np.isfinite(s2[sel]), h, 0.0)
-            speed = (b - a) / np.maximum(span, 1e-9)
-            centers[out, :2] = xy
-            yaws[out] = yaw
-            vel[out] = speed[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        present, xy, yaws, vel = self._kinematics(t)
+        centers = np.concatenate([xy, np.zeros((len(present), 1))], axis=1)
         centers[:, 2] = self.size[present, 2] / 2
         snap = Snapshot(present.astype(np.int64), self.spd_type[present], centers, self.size[present], yaws, vel,
                         self.reflectivity[present], present == self.ego_uid)

@@ -43,6 +43,7 @@ class RayGrid:
         dirs: (B, A, 3) float64 unit ray directions in the level frame.
         R_level_from_sensor: (3, 3) the sensor's pitch.
         height_m: sensor height above the ground (metres).
+        planar_sq: (B, A) squared ground-plane length of each direction (dx^2 + dy^2), for cylinders.
     """
 
     config: LidarConfig
@@ -51,6 +52,7 @@ class RayGrid:
     dirs: np.ndarray
     R_level_from_sensor: np.ndarray
     height_m: float
+    planar_sq: np.ndarray
 
     @classmethod
     def build(cls, config: LidarConfig, height_m: float | None = None, pitch_deg: float | None = None) -> RayGrid:
@@ -68,7 +70,9 @@ class RayGrid:
         d_sensor = np.stack([ce * np.cos(az)[None], ce * np.sin(az)[None], np.broadcast_to(se, (len(el), len(az)))], -1)
         pitch = np.deg2rad(config.pitch_deg if pitch_deg is None else pitch_deg)
         R = rotation_y(pitch)
-        return cls(config, el, az, d_sensor @ R.T, R, float(config.height_m if height_m is None else height_m))
+        dirs = d_sensor @ R.T
+        return cls(config, el, az, dirs, R, float(config.height_m if height_m is None else height_m),
+                   dirs[..., 0] ** 2 + dirs[..., 1] ** 2)
 
     @property
     def full_circle(self) -> bool:
@@ -174,48 +178,55 @@ def _windows(grid: RayGrid, corners_level: np.ndarray) -> _Windows:
 def _hit_box(d: np.ndarray, center: np.ndarray, half: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
     """Slab test of rays from the origin with directions ``d`` (..., 3) against one yawed box.
 
+    Call under ``np.errstate(divide="ignore", invalid="ignore")`` (axis-parallel rays divide by zero).
     Returns (t (...,) entry distance in metres, inf where missed; cos (...,) |cos| of the incidence).
     """
     c, s = np.cos(yaw), np.sin(yaw)
-    dx = c * d[..., 0] + s * d[..., 1]
-    dy = -s * d[..., 0] + c * d[..., 1]
-    dz = d[..., 2]
-    ox = -(c * center[0] + s * center[1])
-    oy = -(-s * center[0] + c * center[1])
-    oz = -center[2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
-        ax, bx = (-half[0] - ox) * ix, (half[0] - ox) * ix
-        ay, by = (-half[1] - oy) * iy, (half[1] - oy) * iy
-        az, bz = (-half[2] - oz) * iz, (half[2] - oz) * iz
-        nx, ny, nz = np.minimum(ax, bx), np.minimum(ay, by), np.minimum(az, bz)
-        tnear = np.maximum(np.maximum(nx, ny), nz)
-        tfar = np.minimum(np.minimum(np.maximum(ax, bx), np.maximum(ay, by)), np.maximum(az, bz))
-        hit = (tnear <= tfar) & (tnear > 0)
+    d0, d1, dz = d[..., 0], d[..., 1], d[..., 2]
+    dx = c * d0 + s * d1
+    dy = c * d1 - s * d0
+    # the box centre in the box-aligned frame of the sensor (the ray origin is the sensor)
+    px, py, pz = c * center[0] + s * center[1], c * center[1] - s * center[0], center[2]
+    ix, iy, iz = 1.0 / dx, 1.0 / dy, 1.0 / dz
+    ax, bx = (px - half[0]) * ix, (px + half[0]) * ix
+    ay, by = (py - half[1]) * iy, (py + half[1]) * iy
+    az, bz = (pz - half[2]) * iz, (pz + half[2]) * iz
+    nx, ny, nz = np.minimum(ax, bx), np.minimum(ay, by), np.minimum(az, bz)
+    tnear = np.maximum(np.maximum(nx, ny), nz)
+    tfar = np.minimum(np.minimum(np.maximum(ax, bx), np.maximum(ay, by)), np.maximum(az, bz))
+    hit = (tnear <= tfar) & (tnear > 0)
     cos = np.where((nx >= ny) & (nx >= nz), np.abs(dx), np.where(ny >= nz, np.abs(dy), np.abs(dz)))
     return np.where(hit, tnear, np.inf), cos
 
 
-def _hit_cylinder(d: np.ndarray, cxy: np.ndarray, radius: float, z0: float, z1: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rays from the origin against a vertical cylinder (side and top cap); (t, |cos incidence|)."""
+def _hit_cylinder(d: np.ndarray, cxy: np.ndarray, radius: float, z0: float, z1: float,
+                  planar_sq: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rays from the origin against a vertical cylinder (side and top cap); (t, |cos incidence|).
+
+    Args:
+        d: (..., 3) unit directions; cxy: (2,) axis position; radius, z0, z1: metres.
+        planar_sq: (...) precomputed dx^2 + dy^2 of ``d`` (computed when None).
+
+    Call under ``np.errstate(divide="ignore", invalid="ignore")`` (vertical rays divide by zero).
+    """
     dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
-    a = dx * dx + dy * dy
-    b = -2.0 * (cxy[0] * dx + cxy[1] * dy)
+    a = dx * dx + dy * dy if planar_sq is None else planar_sq
+    half_b = cxy[0] * dx + cxy[1] * dy  # -b / 2
     c0 = cxy[0] ** 2 + cxy[1] ** 2 - radius ** 2
-    disc = b * b - 4 * a * c0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_side = (-b - np.sqrt(np.maximum(disc, 0.0))) / (2 * a)
-        z = t_side * dz
-        side_ok = (disc >= 0) & (t_side > 0) & (z >= z0) & (z <= z1)
+    disc = half_b * half_b - a * c0
+    t_side = (half_b - np.sqrt(np.maximum(disc, 0.0))) / a
+    z = t_side * dz
+    side_ok = (disc >= 0) & (t_side > 0) & (z >= z0) & (z <= z1)
+    t = np.where(side_ok, t_side, np.inf)
+    # cos of incidence on the side: |(p - axis) . d| / r with p = t d
+    cos = np.minimum(np.abs(t_side * a - half_b) / radius, 1.0)
+    if z1 < 0:  # the top cap can only be seen from above
         t_top = z1 / dz
         px, py = t_top * dx - cxy[0], t_top * dy - cxy[1]
-        top_ok = (t_top > 0) & (px * px + py * py <= radius ** 2) & (dz < 0)
-    t = np.where(side_ok, t_side, np.inf)
-    t = np.where(top_ok & (t_top < t), t_top, t)
-    nxp, nyp = t_side * dx - cxy[0], t_side * dy - cxy[1]
-    cos_side = np.abs(nxp * dx + nyp * dy) / radius
-    cos = np.where(top_ok & (t == t_top), np.abs(dz), cos_side)
-    return t, np.clip(np.nan_to_num(cos), 0.0, 1.0)
+        top = (t_top > 0) & (px * px + py * py <= radius ** 2) & (t_top < t)
+        t = np.where(top, t_top, t)
+        cos = np.where(top, np.abs(dz), cos)
+    return t, cos
 
 
 def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: np.ndarray,
@@ -237,55 +248,59 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
     cfg = grid.config
     B, A = grid.dirs.shape[:2]
     dirs = grid.dirs
-    dz = dirs[..., 2]
-    with np.errstate(divide="ignore"):
-        depth = np.where(dz < -1e-9, -grid.height_m / np.where(dz < -1e-9, dz, -1.0), np.inf)
-    ident = np.where(np.isfinite(depth), GROUND_ID, NO_HIT).astype(np.int64)
-    cosb = np.abs(dz).copy()
-    n_box = len(box_center)
+    max_r = cfg.max_range_m
+    n_box, n_cyl = len(box_center), len(cyl_xy)
     unocc = np.zeros(n_box, dtype=np.int64)
     trunc = np.zeros(n_box, dtype=bool)
-    max_r = cfg.max_range_m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dz = dirs[..., 2]
+        depth = np.where(dz < -1e-9, -grid.height_m / dz, np.inf)  # the ground plane z = -height
+        ident = np.where(depth < np.inf, GROUND_ID, NO_HIT).astype(np.int64)
+        cosb = np.abs(dz)
 
-    def update(rows: slice, cols: list[slice], hit, oid: int) -> int:
-        """Depth-test one object's hits in its window; returns its unoccluded in-range hits."""
-        count = 0
-        for cs in cols:
-            sl = (rows, cs)
-            tv, cv = hit(dirs[sl])
-            count += int(np.count_nonzero(tv < max_r))
-            closer = tv < depth[sl]
-            if not closer.any():
-                continue
-            depth[sl] = np.where(closer, tv, depth[sl])
-            ident[sl] = np.where(closer, oid, ident[sl])
-            cosb[sl] = np.where(closer, cv, cosb[sl])
-        return count
+        def update(rows: slice, cols: list[slice], hit, oid: int) -> int:
+            """Depth-test one object's hits in its window; returns its unoccluded in-range hits."""
+            count = 0
+            for cs in cols:
+                sl = (rows, cs)
+                tv, cv = hit(sl)
+                count += int(np.count_nonzero(tv < max_r))
+                view = depth[sl]
+                closer = tv < view
+                if not closer.any():
+                    continue
+                np.copyto(view, tv, where=closer)
+                np.copyto(ident[sl], oid, where=closer)
+                np.copyto(cosb[sl], cv, where=closer)
+            return count
 
-    wrap = grid.full_circle
-    if n_box:
-        win = _windows(grid, _box_corners(box_center, box_size, box_yaw))
-        trunc[:] = win.clipped
-        for i in np.flatnonzero(~win.empty):
-            rows, cols = win.slices(i, A, wrap)
-            center, half, yaw = box_center[i], box_size[i] / 2, float(box_yaw[i])
-            unocc[i] = update(rows, cols, lambda d, c=center, h=half, y=yaw: _hit_box(d, c, h, y), i)
-    if len(cyl_xy):
-        centers = np.column_stack([cyl_xy, (cyl_z0 + cyl_z1) / 2])
-        sizes = np.column_stack([2 * cyl_radius, 2 * cyl_radius, cyl_z1 - cyl_z0])
-        win = _windows(grid, _box_corners(centers, sizes, np.zeros(len(cyl_xy))))
-        for j in np.flatnonzero(~win.empty):
-            rows, cols = win.slices(j, A, wrap)
-            update(rows, cols, lambda d, c=cyl_xy[j], r=float(cyl_radius[j]), z0=float(cyl_z0[j]),
-                   z1=float(cyl_z1[j]): _hit_cylinder(d, c, r, z0, z1), n_box + j)
+        wrap = grid.full_circle
+        if n_box:
+            win = _windows(grid, _box_corners(box_center, box_size, box_yaw))
+            trunc[:] = win.clipped
+            for i in np.flatnonzero(~win.empty):
+                rows, cols = win.slices(i, A, wrap)
+                center, half, yaw = box_center[i], box_size[i] / 2, float(box_yaw[i])
+                unocc[i] = update(rows, cols, lambda sl, c=center, h=half, y=yaw: _hit_box(dirs[sl], c, h, y), i)
+        if n_cyl:
+            centers = np.column_stack([cyl_xy, (cyl_z0 + cyl_z1) / 2])
+            sizes = np.column_stack([2 * cyl_radius, 2 * cyl_radius, cyl_z1 - cyl_z0])
+            win = _windows(grid, _box_corners(centers, sizes, np.zeros(n_cyl)))
+            for j in np.flatnonzero(~win.empty):
+                rows, cols = win.slices(j, A, wrap)
+                update(rows, cols, lambda sl, c=cyl_xy[j], r=float(cyl_radius[j]), z0=float(cyl_z0[j]),
+                       z1=float(cyl_z1[j]): _hit_cylinder(dirs[sl], c, r, z0, z1, grid.planar_sq[sl]), n_box + j)
 
-    keep = (depth < max_r) & (rng.random((B, A)) >= cfg.dropout)
-    rng_noise = rng.standard_normal((B, A)) * cfg.range_noise_m
-    t = depth[keep] + rng_noise[keep]
-    xyz = dirs[keep] * t[:, None]
-    ids = ident[keep]
+    valid = np.flatnonzero(depth.reshape(-1) < max_r)
+    keep = valid[rng.random(len(valid)) >= cfg.dropout] if cfg.dropout > 0 else valid
+    t = depth.reshape(-1)[keep]
+    if cfg.range_noise_m > 0:
+        t = t + rng.standard_normal(len(keep), dtype=np.float32) * np.float32(cfg.range_noise_m)
+    xyz = dirs.reshape(-1, 3)[keep] * t[:, None]
+    ids = ident.reshape(-1)[keep]
     refl = np.concatenate([box_reflectivity, cyl_reflectivity, [GROUND_REFLECTIVITY]])[ids]  # -1 -> ground
-    inten = 255.0 * refl * (0.3 + 0.7 * cosb[keep]) * (1.0 - 0.4 * t / max_r) + rng.normal(0.0, 2.0, len(t))
+    inten = 255.0 * refl * (0.3 + 0.7 * cosb.reshape(-1)[keep]) * (1.0 - 0.4 * t / max_r)
+    inten += 2.0 * rng.standard_normal(len(t), dtype=np.float32)
     points = np.concatenate([xyz, np.clip(inten, 0, 255)[:, None]], axis=1).astype(np.float32)
-    box_points = np.bincount(ids[ids >= 0], minlength=n_box + len(cyl_xy))[:n_box].astype(np.int64)
+    box_points = np.bincount(ids[ids >= 0], minlength=n_box + n_cyl)[:n_box].astype(np.int64)
     return Sweep(points, ids, box_points, unocc, trunc)

@@ -69,6 +69,45 @@ class Path:
         return self.xy[i] + f * seg, np.arctan2(seg[:, 1], seg[:, 0])
 
 
+@dataclass(frozen=True)
+class PathSet:
+    """Several paths packed into one vertex array, for a vectorised pose lookup over many actors.
+
+    Attributes:
+        key: (V,) packed arc lengths ``path_index * stride + s`` of all vertices, ascending.
+        xy: (V, 2) the vertices; start, end: (P,) first / one-past-last vertex of each path.
+        length: (P,) path lengths (metres); stride: packing stride (longer than any path).
+    """
+
+    key: np.ndarray
+    xy: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    length: np.ndarray
+    stride: float
+
+    @classmethod
+    def of(cls, paths: list[Path]) -> PathSet:
+        stride = 10.0 ** np.ceil(np.log10(max(p.length for p in paths) + 2.0))
+        sizes = np.array([len(p.s) for p in paths])
+        end = np.cumsum(sizes)
+        return cls(np.concatenate([i * stride + p.s for i, p in enumerate(paths)]),
+                   np.concatenate([p.xy for p in paths]), end - sizes, end, np.array([p.length for p in paths]),
+                   float(stride))
+
+    def pose(self, path_index: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (M, 2) and headings (M,) of M actors at arc lengths ``s`` on paths ``path_index``."""
+        pi = np.asarray(path_index, dtype=np.int64)
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length[pi])
+        i = np.searchsorted(self.key, pi * self.stride + s, side="right") - 1
+        i = np.clip(i, self.start[pi], self.end[pi] - 2)
+        seg = self.xy[i + 1] - self.xy[i]
+        s_i = self.key[i] - pi * self.stride
+        seg_len = self.key[i + 1] - self.key[i]
+        f = ((s - s_i) / np.maximum(seg_len, 1e-9))[:, None]
+        return self.xy[i] + f * seg, np.arctan2(seg[:, 1], seg[:, 0])
+
+
 def _unit(heading: float) -> np.ndarray:
     return np.array([np.cos(heading), np.sin(heading)])
 
