@@ -124,3 +124,20 @@ def test_encoder_with_zero_init_cec_equals_none(mode):
 def test_bad_mode():
     with pytest.raises(ValueError, match="CECMode"):
         CalibrationCompensation("global", 2, 4, 8)  # type: ignore[arg-type]
+
+
+def test_predicted_head_learns_from_zero_init():
+    """The zero-initialised output layer still receives a gradient through the sampling locations."""
+    cfg = tiny()
+    torch.manual_seed(3)
+    enc = BEVEncoder(replace(cfg.encoder, cec=CECMode.PREDICTED), cfg.trunk.num_levels)
+    gen = torch.Generator().manual_seed(4)
+    c = cfg.encoder.embed_dims
+    levels = [torch.randn(1, c, 32 // 2 ** i, 32 // 2 ** i, generator=gen) for i in range(4)]
+    T_inf = torch.eye(4).unsqueeze(0)
+    T_inf[0, 0, 3] = 30.0
+    sides = [SideFeatures(levels, cfg.vehicle_pillars.grid, torch.eye(4).unsqueeze(0), torch.zeros(1)),
+             SideFeatures([x.flip(-1) for x in levels], cfg.infrastructure_pillars.grid, T_inf, torch.tensor([0.1]))]
+    enc(sides).square().mean().backward()
+    grad = enc.cec.head[-1].weight.grad
+    assert grad is not None and grad.abs().sum() > 0
