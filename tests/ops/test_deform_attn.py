@@ -6,6 +6,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from letvic.ops.deform_attn import ms_deform_attn, ms_deform_attn_reference
 
@@ -139,3 +141,16 @@ def test_low_precision_value_sampled_in_float32():
     with torch.autocast("cpu", dtype=torch.bfloat16):
         out2 = ms_deform_attn(value.bfloat16(), shapes, loc, weights)
     assert out2.dtype == torch.bfloat16 and torch.isfinite(out2.float()).all()
+
+
+@settings(max_examples=15, deadline=None)
+@given(b=st.integers(1, 2), q=st.integers(1, 4), m=st.integers(1, 2), d=st.integers(1, 3), p=st.integers(1, 3),
+       shapes=st.lists(st.tuples(st.integers(1, 5), st.integers(1, 5)), min_size=1, max_size=3),
+       chunk=st.integers(1, 5), seed=st.integers(0, 2**16))
+def test_random_shapes_match_naive(b, q, m, d, p, shapes, chunk, seed):
+    gen = torch.Generator().manual_seed(seed)
+    value, shapes_t, loc, weights = make_inputs(gen, b=b, q=q, m=m, d=d, shapes=tuple(shapes), p=p)
+    expected = naive(value, shapes_t, loc, weights)
+    torch.testing.assert_close(ms_deform_attn(value, shapes_t, loc, weights, query_chunk=chunk), expected,
+                               atol=1e-6, rtol=0)
+    torch.testing.assert_close(ms_deform_attn_reference(value, shapes_t, loc, weights), expected, atol=1e-6, rtol=0)
