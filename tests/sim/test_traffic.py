@@ -21,7 +21,7 @@ def scenes():
                                    cfg.clutter_per_corner)
         ego = plan_ego(rng, world, cfg.ego_speed_mps, cfg.ego_start_m)
         traffic = simulate_traffic(rng, world, ego, 30.0, cfg.warmup_s, cfg.sim_dt_s, cfg.vehicle_rate_per_lane_hz,
-                                   cfg.cyclist_share, cfg.pedestrians, cfg.signal_green_s)
+                                   cfg.cyclist_share, (30, 30), cfg.signal_green_s)
         out.append((world, ego, traffic))
     return out
 
@@ -108,3 +108,36 @@ def test_snapshot_velocity_matches_motion(scenes):
     mid = traffic.snapshot(3.05)
     im = np.searchsorted(mid.uid, common)
     assert np.median(np.linalg.norm(est - mid.velocity[im], axis=1)) < 0.2
+
+
+def test_pedestrians_cross_only_on_red(scenes):
+    checked = 0
+    for _, _, traffic in scenes:
+        for u in range(traffic.num_moving):
+            path = traffic.paths[traffic.path_index[u]]
+            if path.crosses < 0:
+                continue
+            s = traffic.s[:, u]
+            on = np.isfinite(s) & (s > path.stop_s) & (s < path.exit_s)
+            for k in np.flatnonzero(on):
+                checked += 1
+                assert not traffic.signal.is_green(traffic.times[k], path.crosses)
+    assert checked > 0
+
+
+def test_actors_rarely_overlap(scenes):
+    from shapely.geometry import Polygon
+
+    from letvic.geometry.boxes import Boxes3D
+
+    overlaps, snapshots = 0, 0
+    for _, _, traffic in scenes:
+        for t in np.arange(0.5, 30.0, 1.5):
+            snap = traffic.snapshot(float(t))
+            corners = Boxes3D(snap.center, snap.size, snap.yaw, None, "site").corners_bev()
+            polys = [Polygon(c) for c in corners]
+            for i in range(len(polys)):
+                near = np.flatnonzero(np.linalg.norm(snap.center[i + 1:, :2] - snap.center[i, :2], axis=1) < 15) + i + 1
+                overlaps += sum(polys[i].intersection(polys[j]).area > 0.05 for j in near)
+            snapshots += 1
+    assert overlaps <= 0.1 * snapshots, (overlaps, snapshots)

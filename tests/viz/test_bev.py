@@ -34,7 +34,7 @@ def test_show_writes_a_non_empty_png(root, tmp_path, capsys):
     from letvic.cli import main
 
     png = tmp_path / "bev.png"
-    assert main(["show", str(root), "--frame", "1", "--out", str(png)]) == 0
+    assert main(["show", str(root), "--frame", "1", "--out", str(png), "--extent", "160"]) == 0
     assert "wrote" in capsys.readouterr().out
     img = _image(png)
     assert img.shape[0] > 300 and img.shape[1] > 300
@@ -62,11 +62,14 @@ def test_plot_frame_with_predictions_and_missed_gt(root, tmp_path):
     assert len(gt) >= 2
     pred = Boxes3D(gt.center + 0.5, gt.size, gt.yaw, None, gt.frame)
     missed = np.zeros(len(gt), dtype=bool)
-    missed[int(np.argmin(np.linalg.norm(gt.center[:, :2], axis=1)))] = True  # the nearest, surely in view
-    a = plot_frame(frame, tmp_path / "plain.png")
+    missed[::2] = True
+    a = plot_frame(frame, tmp_path / "plain.png", extent_m=160.0)  # every GT box in view
     b = plot_frame(frame, tmp_path / "pred.png", predictions=pred,
-                   prediction_track_ids=np.array([f"{i}" for i in range(len(pred))]), missed_gt=missed)
+                   prediction_track_ids=np.array([f"{i}" for i in range(len(pred))]), missed_gt=missed,
+                   extent_m=160.0)
     img_a, img_b = _image(a), _image(b)
-    red = (img_b[..., 0] > 240) & (img_b[..., 1] < 25) & (img_b[..., 2] < 25)  # pure red, not tab20 red
-    assert red.sum() > 10  # the missed GT is drawn in red
+    def red(img):  # pure red (the missed GT), not tab20's red
+        return int(((img[..., 0] > 240) & (img[..., 1] < 40) & (img[..., 2] < 40)).sum())
+
+    assert red(img_b) > red(img_a) + 10
     assert img_a.shape == img_b.shape and not np.array_equal(img_a, img_b)  # labels stay inside the axes

@@ -37,6 +37,8 @@ DESIRED_SPEED = {"Car": (9.0, 14.0), "Van": (8.0, 13.0), "Truck": (7.0, 11.0), "
 # IDM parameters
 _A_MAX, _B_COMF, _S0, _T_HEAD = 1.5, 2.5, 2.0, 1.3
 _YELLOW_S = 4.0
+#: pedestrians walk at least this fast on a crosswalk (m/s)
+_CROSSING_SPEED = 1.5
 
 
 def draw_size(rng: np.random.Generator, spd_type: str) -> np.ndarray:
@@ -68,6 +70,13 @@ class SignalCycle:
             return c < self.green_s[0]
         start = self.green_s[0] + _YELLOW_S
         return start <= c < start + self.green_s[1]
+
+    def green_remaining(self, t: float, road: int) -> float:
+        """Seconds of green left for road ``road`` (0 = A, 1 = B) at time ``t``; 0 when not green."""
+        c = (t + self.offset_s) % self.period_s
+        start = 0.0 if road == 0 else self.green_s[0] + _YELLOW_S
+        end = start + self.green_s[road]
+        return end - c if start <= c < end else 0.0
 
 
 @dataclass
@@ -107,6 +116,7 @@ class Traffic:
         ego_uid: uid of the ego vehicle (one of the moving actors).
         static_*: parked vehicles and cones.
         signal: the signal cycle.
+        lateral: (M,) sideways offset of each moving actor from its path (metres, + to the left).
     """
 
     paths: list[Path]
@@ -122,6 +132,7 @@ class Traffic:
     static_yaw: np.ndarray
     static_type: np.ndarray
     signal: SignalCycle
+    lateral: np.ndarray
 
     @property
     def num_moving(self) -> int:
@@ -148,6 +159,7 @@ class Traffic:
         s0, s1, s2 = self._s_at(t - h), self._s_at(t), self._s_at(t + h)
         present = np.flatnonzero(np.isfinite(s1)) if which is None else which[np.isfinite(s1[which])]
         xy, yaw = self.path_set.pose(self.path_index[present], s1[present])
+        xy = xy + self.lateral[present, None] * np.stack([-np.sin(yaw), np.cos(yaw)], axis=1)
         # speed along the path from a central (one-sided at the ends of presence) difference
         a0, a2 = np.isfinite(s0[present]), np.isfinite(s2[present])
         lo = np.where(a0, s0[present], s1[present])
@@ -299,6 +311,21 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
             upd = g < gap_m
             gap_m = np.where(upd, g, gap_m)
             lead_v = np.where(upd, 0.0, lead_v)
+        # permissive left turns yield: wait at the stop line while oncoming traffic is about to enter
+        # (within 4 s or 5 m of its stop line) or is still inside the intersection
+        left = attrs.left_turn[pidx] & alive
+        if left.any():
+            front = s + length / 2
+            oncoming = alive & ~attrs.left_turn[pidx] & (front > attrs.stop_s[pidx] - np.maximum(5.0, 4.0 * v)) \
+                & (s - length / 2 < attrs.exit_s[pidx])
+            busy = np.zeros(4, dtype=bool)
+            busy[np.unique(attrs.entry_dir[pidx][oncoming])] = True
+            dist = attrs.stop_s[pidx] - front
+            wait = left & busy[(attrs.entry_dir[pidx] + 2) % 4] & (dist > -0.5)
+            g = np.where(wait, dist, np.inf)
+            upd = g < gap_m
+            gap_m = np.where(upd, g, gap_m)
+            lead_v = np.where(upd, 0.0, lead_v)
         des = np.asarray(v0)
         s_star = _S0 + v * _T_HEAD + v * (v - lead_v) / (2 * np.sqrt(_A_MAX * _B_COMF))
         acc = _A_MAX * (1 - (v / des) ** 4 - (np.maximum(s_star, 0) / np.maximum(gap_m, 0.1)) ** 2)
@@ -320,20 +347,48 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
     size_arr = np.asarray(sizes).reshape(-1, 3)
     refl_arr = np.asarray(refl)
 
-    # pedestrians: constant speed along sidewalk routes, some standing
-    n_ped = int(rng.integers(pedestrians[0], pedestrians[1] + 1))
-    ped_s = np.full((n_steps, n_ped), np.nan)
-    ped_path = np.zeros(n_ped, dtype=np.int64)
+    # pedestrians: walk sidewalk routes at their own speed (some stand), keep a lateral place on the
+    # sidewalk, and start over a crosswalk only while the crossed road is red for long enough
+    n_start = int(rng.integers(pedestrians[0], pedestrians[1] + 1))
+    # arrivals keep the crowd roughly constant: a walker stays about a minute on a route
+    n_new = int(rng.poisson(n_start * (times[-1] - times[0]) / 60.0))
+    n_ped = n_start + n_new
+    start_k = np.concatenate([np.zeros(n_start, dtype=np.int64), rng.integers(0, n_steps, n_new)])
     base = len(paths)
     paths.extend(world.sidewalk_paths)
-    for j in range(n_ped):
-        r = int(rng.integers(len(world.sidewalk_paths)))
-        route = world.sidewalk_paths[r]
-        speed = 0.0 if rng.random() < 0.15 else float(rng.uniform(0.9, 1.6))
-        s0 = float(rng.uniform(0.3, 0.9) * route.length) - speed * warmup_s * rng.uniform(0, 0.3)
-        ped_path[j] = base + r
-        traj = s0 + speed * times
-        ped_s[:, j] = np.where((traj >= 0) & (traj <= route.length), traj, np.nan)
+    routes = rng.integers(len(world.sidewalk_paths), size=n_ped)
+    ped_path = (base + routes).astype(np.int64)
+    speed = np.where(rng.random(n_ped) < 0.15, 0.0, rng.uniform(0.9, 1.6, n_ped))
+    route_len = np.array([world.sidewalk_paths[r].length for r in routes])
+    cw_start = np.array([world.sidewalk_paths[r].stop_s for r in routes])
+    cw_len = np.array([world.sidewalk_paths[r].exit_s for r in routes]) - cw_start
+    crosses = np.array([world.sidewalk_paths[r].crosses for r in routes])
+    ped_lateral = -rng.uniform(0.2, 1.3, n_ped)  # keep right: walkers in opposite directions pass
+    wait_at = cw_start - rng.uniform(0.2, 2.0, n_ped)  # where each one waits before the kerb
+    s_ped = np.where(np.arange(n_ped) < n_start, rng.uniform(0.05, 0.95, n_ped) * route_len, 0.0)
+    mid_road = (s_ped > wait_at) & (s_ped < cw_start + cw_len)  # nobody starts on the carriageway
+    s_ped = np.where(mid_road, cw_start + cw_len + rng.uniform(0.5, 15.0, n_ped), s_ped)
+    cross_speed = np.maximum(speed, _CROSSING_SPEED)
+    ped_s = np.full((n_steps, n_ped), np.nan)
+    for k, t in enumerate(times):
+        ped_s[k] = np.where((s_ped >= 0) & (s_ped <= route_len) & (k >= start_k), s_ped, np.nan)
+        on_crosswalk = (s_ped > wait_at) & (s_ped < cw_start + cw_len)
+        nxt = s_ped + np.where(k >= start_k, np.where(on_crosswalk, cross_speed, speed), 0.0) * dt
+        entering = (s_ped <= wait_at) & (nxt > wait_at)
+        if entering.any():
+            # the crossed road stays red while the other road is green, plus the yellow after it
+            red_left = np.array([signal.green_remaining(t, 1 - r) for r in (0, 1)])[crosses] + _YELLOW_S
+            ok = red_left * cross_speed >= cw_len + (cw_start - wait_at)
+            nxt = np.where(entering & ~ok, s_ped, nxt)
+        # do not walk into the person ahead on the same route and in the same lane of the sidewalk
+        ahead = s_ped[None, :] - s_ped[:, None]
+        present = (k >= start_k) & (s_ped <= route_len)
+        close = (routes[:, None] == routes[None, :]) & (np.abs(ped_lateral[:, None] - ped_lateral[None, :]) < 0.65)
+        close &= present[:, None] & present[None, :]
+        ahead = np.where(close & (ahead > 0), ahead, np.inf)
+        limit = s_ped + ahead.min(axis=1, initial=np.inf) - 0.7
+        # (on a crosswalk people spread out rather than queue, so nobody is held up there)
+        s_ped = np.where((nxt > limit) & ~on_crosswalk, np.maximum(s_ped, np.minimum(nxt, limit)), nxt)
     ped_size = np.stack([draw_size(rng, "Pedestrian") for _ in range(n_ped)]) if n_ped else np.zeros((0, 3))
 
     # keep only the recorded span (plus a margin for the velocity difference)
@@ -353,6 +408,7 @@ def simulate_traffic(rng: np.random.Generator, world: Intersection, ego: EgoPlan
         static_yaw=np.array([p.yaw for p in static]),
         static_type=np.array([p.spd_type for p in static], dtype=object),
         signal=signal,
+        lateral=np.concatenate([np.zeros(n), ped_lateral]),
     )
 
 
@@ -372,6 +428,7 @@ class _PathAttrs:
     stop_s: np.ndarray
     exit_s: np.ndarray
     length: np.ndarray
+    left_turn: np.ndarray
 
     @classmethod
     def of(cls, paths: list[Path]) -> _PathAttrs:
@@ -379,6 +436,7 @@ class _PathAttrs:
             np.array([p.entry[0] * 10 + p.entry[1] for p in paths]), np.array([p.entry[0] for p in paths]),
             np.array([p.exit[0] * 10 + p.exit[1] for p in paths]), np.array([p.stop_s for p in paths]),
             np.array([p.exit_s for p in paths]), np.array([p.length for p in paths]),
+            np.array([p.exit[0] == (p.entry[0] + 1) % 4 for p in paths]),
         )
 
 

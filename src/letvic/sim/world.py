@@ -36,8 +36,11 @@ class Path:
         s: (K,) cumulative arc length at the vertices (metres), s[0] = 0.
         entry: (direction, lane) of the entry lane, or (-1, -1) for sidewalk routes.
         exit: (direction, lane) of the exit lane, or (-1, -1).
-        stop_s: arc length of the stop line (metres; inf for routes without a signal).
-        exit_s: arc length where the exit lane starts (metres).
+        stop_s: arc length of the stop line (metres; inf for routes without a signal); for sidewalk
+            routes, where the crosswalk starts.
+        exit_s: arc length where the exit lane starts (metres); for sidewalk routes, where the
+            crosswalk ends.
+        crosses: for sidewalk routes, the road (0 = A, 1 = B) the crosswalk crosses; -1 otherwise.
     """
 
     xy: np.ndarray
@@ -46,6 +49,7 @@ class Path:
     exit: tuple[int, int] = (-1, -1)
     stop_s: float = float("inf")
     exit_s: float = float("inf")
+    crosses: int = -1
 
     @classmethod
     def from_vertices(cls, xy: np.ndarray, **kw) -> Path:
@@ -264,16 +268,15 @@ def _build_sidewalks(half_width: tuple[float, float]) -> list[Path]:
     for sx in (-1, 1):
         for sy in (-1, 1):
             # along road A on side sy from far (sx) towards the corner, then cross road A at x = sx * cw_a
-            corner = np.array([sx * cw_a, sy * ya])
-            other = np.array([sx * cw_a, -sy * ya])
-            xy = np.concatenate([_line(np.array([sx * far, sy * ya]), corner), _line(corner, other)[1:],
-                                 _line(other, np.array([sx * far, -sy * ya]))[1:]])
-            routes.append(Path.from_vertices(xy))
-            corner = np.array([sx * xb, sy * cw_b])
-            other = np.array([-sx * xb, sy * cw_b])
-            xy = np.concatenate([_line(np.array([sx * xb, sy * far]), corner), _line(corner, other)[1:],
-                                 _line(other, np.array([-sx * xb, sy * far]))[1:]])
-            routes.append(Path.from_vertices(xy))
+            for road, start, corner, other, end in (
+                (0, (sx * far, sy * ya), (sx * cw_a, sy * ya), (sx * cw_a, -sy * ya), (sx * far, -sy * ya)),
+                (1, (sx * xb, sy * far), (sx * xb, sy * cw_b), (-sx * xb, sy * cw_b), (-sx * xb, sy * far)),
+            ):
+                a, b, c, d = (np.array(v, dtype=np.float64) for v in (start, corner, other, end))
+                xy = np.concatenate([_line(a, b), _line(b, c)[1:], _line(c, d)[1:]])
+                s_a = float(np.linalg.norm(b - a))
+                routes.append(Path.from_vertices(xy, stop_s=s_a, exit_s=s_a + float(np.linalg.norm(c - b)),
+                                                 crosses=road))
     return routes
 
 
