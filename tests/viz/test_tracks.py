@@ -1,0 +1,22 @@
+import numpy as np
+
+from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
+from letvic.eval.results import FramePredictions
+from letvic.geometry import Boxes3D
+from letvic.viz.tracks import missed_ground_truth
+
+
+def _frame():
+    gt = ObjectLabels(Boxes3D([[5.0, 0.0, 0.0], [20.0, 3.0, 0.0]], [[4, 2, 1.5]] * 2, [0.0, 0.0]),
+                      class_name=["car", "pedestrian"], track_id=["1", "2"])
+    veh = AgentFrame(AgentRole.VEHICLE, "000001", "0001", 0.0, np.zeros((0, 4)), np.eye(4), labels=gt)
+    return CooperativeFrame(veh, None, None, 0.0, gt)
+
+
+def test_missed_gt_needs_distance_and_class():
+    frame = _frame()
+    pred = FramePredictions("000001", Boxes3D([[5.5, 0.5, 0.0], [20.0, 3.0, 0.0]], [[4, 2, 1.5]] * 2, [0.0, 0.0]),
+                            ["car", "car"], [0.9, 0.8], np.eye(4), ["a", "b"])
+    np.testing.assert_array_equal(missed_ground_truth(frame, pred), [False, True])  # 2nd: wrong class
+    empty = FramePredictions("000001", Boxes3D.empty(), [], [], np.eye(4), [])
+    np.testing.assert_array_equal(missed_ground_truth(frame, empty), [True, True])
