@@ -209,3 +209,22 @@ def test_simulate_command(tmp_path, capsys):
     assert (tmp_path / "out" / "cooperative" / "data_info.json").is_file()
     rc = main(["simulate", str(tmp_path / "bad"), "--phase-max-ms", "500", "--no-progress"])
     assert rc == 1
+
+
+def test_inspect_shows_the_planted_error_and_the_offset_effect(tmp_path):
+    """``letvic inspect``'s calibration check sees the planted error and the correction's effect."""
+    from letvic.data.inspect import inspect_dataset
+
+    planted = tiny(sequences=2, calib_error_m=1.5, calib_error_deg=0.3, system_error_fraction=0.8)
+    simulate(tmp_path / "planted", planted, progress=False)
+    clean = tiny(sequences=2, calib_error_m=0.0, calib_error_deg=0.0, system_error_noise_m=0.0,
+                 localization_noise_m=0.0, localization_noise_deg=0.0)
+    simulate(tmp_path / "clean", clean, progress=False)
+    a = inspect_dataset(tmp_path / "planted").calibration
+    b = inspect_dataset(tmp_path / "clean").calibration
+    assert a.matched_objects > 10 and b.matched_objects > 10
+    assert a.median_distance_without_offset > 0.4
+    assert a.median_distance_with_offset < 0.7 * a.median_distance_without_offset
+    # without calibration error only the motion during the infrastructure phase (<= 60 ms) remains
+    assert b.median_distance_without_offset < 0.25
+    assert b.median_distance_with_offset == pytest.approx(b.median_distance_without_offset, abs=1e-6)
