@@ -228,3 +228,21 @@ def test_inspect_shows_the_planted_error_and_the_offset_effect(tmp_path):
     # without calibration error only the motion during the infrastructure phase (<= 60 ms) remains
     assert b.median_distance_without_offset < 0.25
     assert b.median_distance_with_offset == pytest.approx(b.median_distance_without_offset, abs=1e-6)
+
+
+def test_roadside_placement_gives_less_cooperation(tmp_path):
+    from letvic.sim.world import build_intersection
+
+    world = build_intersection(np.random.default_rng(0), (2, 3), 3.0, (0, 1), (1, 2), infra_roadside_m=25.0)
+    p = world.infra_position[:2]
+    heading = np.array([np.cos(world.infra_yaw), np.sin(world.infra_yaw)])
+    arm = np.zeros(2)
+    arm[np.argmax(np.abs(p))] = np.sign(p[np.argmax(np.abs(p))])
+    assert np.abs(p).max() == pytest.approx(25.0)
+    assert heading @ arm > 0.95  # looks outwards, along the arm
+    corner = tiny(sequences=6, seconds=1.0)
+    sparse = corner.replace(infra_roadside_m=25.0)
+    a = simulate(tmp_path / "corner", corner, progress=False)
+    b = simulate(tmp_path / "sparse", sparse, progress=False)
+    assert a.share_cooperative_frames > 0.8
+    assert b.share_cooperative_frames < a.share_cooperative_frames - 0.2

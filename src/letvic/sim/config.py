@@ -91,8 +91,11 @@ class SimConfig:
         clutter_per_corner: (min, max) poles and trees per corner.
         ego_speed_mps: (min, max) desired speed of the ego car (m/s).
         ego_start_m: (min, max) distance of the ego car before the stop line at the start (metres).
-        infra_corner_offset_m: the pole stands this far beyond the road corner, diagonally (metres);
-            larger values put it farther away from the ego route (less overlap).
+        infra_corner_offset_m: the pole stands this far beyond the road corner, diagonally (metres),
+            looking at the intersection centre.
+        infra_roadside_m: when > 0, the pole stands instead beside one road arm this far from the centre
+            (metres), looking outwards along it: only sequences and frames where the ego car drives on
+            that arm overlap with it.
         signal_green_s: (min, max) green time per phase (seconds), yellow + all-red = 4 s.
         warmup_s: traffic simulated before recording starts, so queues exist at t = 0 (seconds).
         sim_dt_s: step of the traffic simulation (seconds); poses are interpolated in between.
@@ -122,6 +125,7 @@ class SimConfig:
     ego_speed_mps: tuple[float, float] = (5.0, 12.0)
     ego_start_m: tuple[float, float] = (30.0, 60.0)
     infra_corner_offset_m: float = 3.0
+    infra_roadside_m: float = 0.0
     signal_green_s: tuple[float, float] = (12.0, 20.0)
     warmup_s: float = 25.0
     sim_dt_s: float = 0.05
@@ -155,6 +159,8 @@ class SimConfig:
             raise ConfigError(f"lanes_per_direction must satisfy 1 <= min <= max <= 4, got {self.lanes_per_direction}")
         if self.ego_speed_mps[0] <= 0 or self.ego_speed_mps[1] < self.ego_speed_mps[0]:
             raise ConfigError(f"ego_speed_mps must be (min > 0, max >= min), got {self.ego_speed_mps}")
+        if self.infra_roadside_m < 0 or self.infra_corner_offset_m < 0:
+            raise ConfigError("infra_roadside_m and infra_corner_offset_m must be >= 0")
         if self.sim_dt_s <= 0 or self.sim_dt_s > 0.2:
             raise ConfigError(f"sim_dt_s must be in (0, 0.2], got {self.sim_dt_s}")
         self.vehicle_lidar.validate("vehicle_lidar")
@@ -179,8 +185,8 @@ def preset(name: str) -> SimConfig:
     - ``demo``: 3 sequences x 6 s at 10 Hz, simulated in well under 2 minutes on 2 cores.
     - ``benchmark``: 20 sequences x 12 s (train / val / test 12 / 4 / 4), sized for CPU training of the
       small model and its evaluation; under 20 minutes on 2 cores.
-    - ``sparse``: V2X-Sim-like: 5 Hz, the roadside unit set back from the corner with a narrower fan,
-      so that only part of the frames have useful cooperation.
+    - ``sparse``: V2X-Sim-like: 5 Hz, the roadside unit beside one road arm 25 m from the centre looking
+      outwards, with a narrower, sparser fan, so that only part of the frames have useful cooperation.
     """
     match name:
         case "demo":
@@ -191,7 +197,7 @@ def preset(name: str) -> SimConfig:
             infra = dataclasses.replace(_infrastructure_lidar(), azimuth_fov_deg=70.0, beams=40, max_range_m=100.0)
             return SimConfig(
                 sequences=4, seconds=10.0, frame_rate_hz=5.0, infrastructure_lidar=infra,
-                infra_phase_max_s=0.06, infra_corner_offset_m=25.0, ego_start_m=(50.0, 80.0),
+                infra_phase_max_s=0.06, infra_roadside_m=25.0, ego_start_m=(40.0, 70.0),
             )
         case _:
             raise ConfigError(f"unknown simulator preset {name!r}; expected one of {', '.join(PRESETS)}")

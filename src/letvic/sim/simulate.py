@@ -34,6 +34,8 @@ BASE_TIMESTAMP_S = 1626155000.0
 #: infrastructure frame ids start here so that they never coincide with vehicle ids
 INFRA_FRAME_ID_BASE = 10000
 INFRA_SEQUENCE_ID_BASE = 5000
+#: a frame pair "has cooperation" when the infrastructure labels an object this close to the ego (metres)
+COOPERATION_RADIUS_M = 51.2
 
 
 @dataclass
@@ -58,7 +60,14 @@ class SequenceTruth:
 
 @dataclass
 class SimulatedSequence:
-    """One simulated sequence: the record for the writer, the truth, and per-frame statistics."""
+    """One simulated sequence: the record for the writer, the truth, and per-frame statistics.
+
+    Attributes:
+        vehicle_points, infrastructure_points, cooperative_objects: per frame pair.
+        from_side_counts: cooperative labels per from_side value over the sequence.
+        cooperative_frames: per frame pair, whether the infrastructure labelled at least one
+            cooperative object within ``COOPERATION_RADIUS_M`` of the ego LiDAR.
+    """
 
     record: SequenceRecord
     truth: SequenceTruth
@@ -66,6 +75,7 @@ class SimulatedSequence:
     infrastructure_points: list[int]
     cooperative_objects: list[int]
     from_side_counts: dict[str, int]
+    cooperative_frames: list[bool]
 
 
 @dataclass
@@ -81,6 +91,8 @@ class SimSummary:
         share_only_infrastructure: share of cooperative labels seen only by the infrastructure.
         share_only_vehicle: share seen only by the vehicle.
         share_both: share seen by both.
+        share_cooperative_frames: share of frame pairs in which the infrastructure labels at least one
+            object within 51.2 m of the ego LiDAR (frames where cooperation can help).
         seconds: wall time of the run; pairs_per_second: frames / seconds.
     """
 
@@ -94,6 +106,7 @@ class SimSummary:
     share_only_infrastructure: float
     share_only_vehicle: float
     share_both: float
+    share_cooperative_frames: float
     seconds: float
 
     @property
@@ -110,6 +123,8 @@ class SimSummary:
             f"infrastructure {self.infrastructure_points_per_frame:.0f}",
             f"  cooperative GT seen only by infrastructure: {100 * self.share_only_infrastructure:.1f} %, "
             f"only by vehicle: {100 * self.share_only_vehicle:.1f} %, by both: {100 * self.share_both:.1f} %",
+            f"  frame pairs with infrastructure labels within {COOPERATION_RADIUS_M:.1f} m of the ego: "
+            f"{100 * self.share_cooperative_frames:.1f} %",
             f"  {self.seconds:.1f} s, {self.pairs_per_second:.1f} frame pairs / s",
         ])
 
@@ -154,7 +169,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         b.new_sequence()
     rng = np.random.default_rng(np.random.SeedSequence([int(config.seed), int(index)]))
     world = build_intersection(rng, config.lanes_per_direction, config.infra_corner_offset_m, config.parked_per_curb,
-                               config.clutter_per_corner)
+                               config.clutter_per_corner, config.infra_roadside_m)
     ego = plan_ego(rng, world, config.ego_speed_mps, config.ego_start_m)
     traffic = simulate_traffic(rng, world, ego, config.seconds, config.warmup_s, config.sim_dt_s,
                                config.vehicle_rate_per_lane_hz, config.cyclist_share, config.pedestrians,
@@ -183,7 +198,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
     veh_frames: list[AgentFrame] = []
     inf_frames: list[AgentFrame] = []
     pairs: list[CooperativePair] = []
-    veh_pts, inf_pts, coop_n = [], [], []
+    veh_pts, inf_pts, coop_n, coop_frames = [], [], [], []
     counts = {"veh": 0, "inf": 0, "veh_inf": 0}
     T_true = []
     for k in range(config.frames_per_sequence):
@@ -232,11 +247,13 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         coop_n.append(len(coop))
         for s in coop.from_side:
             counts[str(s)] += 1
+        near = np.hypot(coop.boxes.center[:, 0], coop.boxes.center[:, 1]) < COOPERATION_RADIUS_M
+        coop_frames.append(bool(np.any(near & (coop.inf_track_id != "-1"))))
         if on_frame is not None:
             on_frame()
     record = SequenceRecord(seq_id, inf_seq_id, veh_frames, inf_frames, pairs)
     truth = SequenceTruth(phase, calib_err, T_world_from_inf, np.stack(T_true), world, traffic)
-    return SimulatedSequence(record, truth, veh_pts, inf_pts, coop_n, counts)
+    return SimulatedSequence(record, truth, veh_pts, inf_pts, coop_n, counts, coop_frames)
 
 
 def make_split(sequence_ids: list[str], fractions: tuple[float, float, float], seed: int) -> DatasetSplit:
@@ -290,6 +307,7 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
     veh_pts: list[int] = []
     inf_pts: list[int] = []
     coop_n: list[int] = []
+    coop_frames: list[bool] = []
     counts = {"veh": 0, "inf": 0, "veh_inf": 0}
     ids = []
     bar = tqdm(total=config.sequences * n_frames, unit="pair", desc="simulate", disable=not progress)
@@ -301,6 +319,7 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
         veh_pts += seq.vehicle_points
         inf_pts += seq.infrastructure_points
         coop_n += seq.cooperative_objects
+        coop_frames += seq.cooperative_frames
         for k, v in seq.from_side_counts.items():
             counts[k] += v
     bar.close()
@@ -312,5 +331,6 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
         objects_per_frame=float(np.mean(coop_n)), vehicle_points_per_frame=float(np.mean(veh_pts)),
         infrastructure_points_per_frame=float(np.mean(inf_pts)), share_only_infrastructure=counts["inf"] / total,
         share_only_vehicle=counts["veh"] / total, share_both=counts["veh_inf"] / total,
+        share_cooperative_frames=float(np.mean(coop_frames)),
         seconds=time.perf_counter() - start,
     )

@@ -281,15 +281,19 @@ def _build_sidewalks(half_width: tuple[float, float]) -> list[Path]:
 
 
 def build_intersection(rng: np.random.Generator, lanes_range: tuple[int, int], infra_corner_offset_m: float,
-                       parked_per_curb: tuple[int, int], clutter_per_corner: tuple[int, int]) -> Intersection:
+                       parked_per_curb: tuple[int, int], clutter_per_corner: tuple[int, int],
+                       infra_roadside_m: float = 0.0) -> Intersection:
     """Draw one intersection layout.
 
     Args:
         rng: the sequence's random generator (consumed in a fixed order: deterministic per seed).
         lanes_range: (min, max) lanes per direction.
-        infra_corner_offset_m: diagonal distance of the infrastructure pole beyond the road corner.
+        infra_corner_offset_m: diagonal distance of the infrastructure pole beyond the road corner,
+            the pole looking at the intersection centre.
         parked_per_curb: (min, max) parked objects per curb segment.
         clutter_per_corner: (min, max) poles / trees per sidewalk segment.
+        infra_roadside_m: when > 0, the pole instead stands beside one road arm this far from the
+            centre, looking outwards along that arm (less overlap with the ego route).
     """
     lanes = (int(rng.integers(lanes_range[0], lanes_range[1] + 1)), int(rng.integers(lanes_range[0], lanes_range[1] + 1)))
     half_width = (lanes[0] * LANE_WIDTH_M + PARKING_STRIP_M, lanes[1] * LANE_WIDTH_M + PARKING_STRIP_M)
@@ -302,6 +306,12 @@ def build_intersection(rng: np.random.Generator, lanes_range: tuple[int, int], i
     diag = infra_corner_offset_m / np.sqrt(2.0)
     infra_xy = np.array([qx * (wb + 1.0 + diag), qy * (wa + 1.0 + diag)])
     infra_yaw = float(np.arctan2(-infra_xy[1], -infra_xy[0]))
+    if infra_roadside_m > 0:
+        arm = int(rng.integers(4))  # the road arm in direction ``arm`` from the centre
+        side = 1.0 if rng.random() < 0.5 else -1.0
+        infra_xy = infra_roadside_m * _unit(arm * np.pi / 2) + side * (half_width[arm % 2] + 1.0) * _unit(
+            arm * np.pi / 2 + np.pi / 2)
+        infra_yaw = float(arm * np.pi / 2 - side * np.deg2rad(8.0))  # outwards, turned slightly over the road
 
     # buildings: 0-2 per corner, set back behind the sidewalk
     centers, sizes, refl = [], [], []
