@@ -1,16 +1,26 @@
 """``letvic evaluate`` end to end on a tiny SPD root written by the SPD writer and read back by SPDDataset."""
 
+import argparse
 import json
 
 import numpy as np
 import pytest
 
-from letvic.cli import main
+from letvic.commands import evaluate as evaluate_command
+from letvic.errors import DataFormatError
 from letvic.data.spd_writer import SPDWriter
 from letvic.data.structures import AgentFrame, AgentRole, CooperativePair, DatasetSplit, ObjectLabels, SequenceRecord
 from letvic.eval.ground_truth import build_ground_truth, ground_truth_from_spd
 from letvic.eval.results import results_from_predictions, write_results
 from letvic.geometry.transforms import make_transform, rotation_z
+
+def main(argv: list[str]) -> int:
+    """``letvic evaluate ARGS`` through the command module alone (independent of the other commands)."""
+    assert argv[0] == "evaluate"
+    parser = argparse.ArgumentParser(prog="letvic evaluate")
+    evaluate_command.add_arguments(parser)
+    return evaluate_command.run(parser.parse_args(argv[1:]))
+
 
 SPD_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "bicycle": "Cyclist", "traffic_cone": "TrafficCone"}
 
@@ -91,10 +101,15 @@ def test_evaluate_detection_table(spd_root, scenes, tmp_path, capsys):
     assert written["mAP"] == pytest.approx(1.0)
 
 
-def test_evaluate_errors_without_traceback(spd_root, tmp_path, capsys):
+def test_evaluate_names_the_bad_entry(spd_root, tmp_path):
     root, _ = spd_root
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"meta": {}, "results": {"000100": []}}))  # a train frame
-    assert main(["evaluate", "--data", str(root), "--split", "val", "--results", str(bad)]) == 1
-    err = capsys.readouterr().err
-    assert "unknown sample token" in err and "000100" in err and "Traceback" not in err
+    with pytest.raises(DataFormatError, match=r"results\['000100'\]: unknown sample token"):
+        main(["evaluate", "--data", str(root), "--split", "val", "--results", str(bad)])
+
+
+def test_registered_in_the_cli_table():
+    from letvic.cli import COMMANDS
+
+    assert COMMANDS["evaluate"][0] == "letvic.commands.evaluate"

@@ -282,10 +282,28 @@ def _class_metrics(metrics: NuTrackingMetrics, class_name: str) -> TrackingClass
     return TrackingClassMetrics(**values)
 
 
-def _tracking_job(nu_name: str) -> dict:
+class _CategoricalIdEvaluation(TrackingEvaluation):
+    """The devkit's ``TrackingEvaluation``, with the GT id column (``OId``) of its merged event table
+    stored as a pandas ``Categorical`` before the metrics are computed from it.
+
+    Nothing else changes: the devkit's and motmetrics' metric functions run unmodified on the same
+    events. Three of them (FRAG, TID, LGD) filter the whole table once per GT track
+    (``df.noraw.OId == o``), quadratic in the split size; on a categorical column each comparison
+    is one integer comparison per row instead of a Python string comparison. The values are
+    identical (tested against the plain class).
+    """
+
+    def accumulate_threshold(self, threshold: float = None):
+        events, scores = super().accumulate_threshold(threshold)
+        if threshold is not None and len(events):
+            events = events.assign(OId=events["OId"].astype("category"))
+        return events, scores
+
+
+def _tracking_job(nu_name: str, evaluation_cls: type = _CategoricalIdEvaluation) -> dict:
     """``TrackingEvaluation.accumulate`` of one class (serialized: it crosses process boundaries)."""
     tracks_gt, tracks_pred, cfg = _WORKER_STATE
-    ev = TrackingEvaluation(
+    ev = evaluation_cls(
         tracks_gt, tracks_pred, nu_name, cfg.dist_fcn_callable, cfg.dist_th_tp, cfg.min_recall,
         num_thresholds=TrackingMetricData.nelem, metric_worst=cfg.metric_worst, verbose=False,
     )
