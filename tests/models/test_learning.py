@@ -1,6 +1,7 @@
 """The tiny preset overfits one hand-built 3-frame cooperative clip, then tracks it at inference."""
 
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
 
 DT = 0.1
+ITERATIONS = 400
 # world-frame objects: centre x, y, velocity vx, vy (cars 4.5 x 1.9 x 1.6 m, heading along the velocity)
 OBJECTS = [(10.0, 5.0, 3.0, 0.0), (-15.0, -8.0, 0.0, 2.0), (22.0, -14.0, -2.0, 1.0), (-6.0, 16.0, 1.5, -1.5)]
 SIZE = (4.5, 1.9, 1.6)
@@ -95,14 +97,27 @@ def _recall_and_ids(model, frames):
 
 @pytest.mark.slow
 def test_tiny_overfits_a_clip_and_tracks_it():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # many tiny ops: one thread is several times faster on a shared 2-core machine
+    try:
+        _overfit_and_track()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _overfit_and_track():
     torch.manual_seed(0)
     frames = build_clip()
-    model = LETVIC(tiny())
+    # the QIM's random track drop is off: on a single 3-frame clip it would teach the detect queries to
+    # re-detect tracked objects (duplicates at inference), which many clips otherwise average out
+    cfg = tiny()
+    model = LETVIC(replace(cfg, tracking=replace(cfg.tracking, train_drop_prob=0.0)))
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=0.0)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=2e-3, total_steps=ITERATIONS, pct_start=0.1)
     matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
     losses = []
     t0 = time.perf_counter()
-    for it in range(250):
+    for it in range(ITERATIONS):
         model.train()
         matcher.start_clip()
         run_clip(model, frames, matcher)
@@ -111,8 +126,9 @@ def test_tiny_overfits_a_clip_and_tracks_it():
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 35.0)
         opt.step()
+        sched.step()
         losses.append(float(loss.detach()))
-        if it % 25 == 0:
+        if it % 50 == 0:
             print(it, f"{losses[-1]:.3f}", f"{time.perf_counter() - t0:.0f}s", flush=True)
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     print(f"loss {first:.3f} -> {last:.3f} ({first / last:.1f}x) in {time.perf_counter() - t0:.0f} s")

@@ -6,7 +6,7 @@ import torch
 from letvic.geometry.transforms import make_transform, rotation_z
 from letvic.models.config import DecoderConfig, TrackingConfig, tiny
 from letvic.models.decoder import metric_to_normalized, normalized_to_metric
-from letvic.models.query_interaction import QueryInteraction, advance_tracks, bev_iou_nearest
+from letvic.models.query_interaction import QueryInteraction, advance_tracks, bev_iou
 from letvic.models.track_state import IdentityAssignment, QueryCandidates, TrackState
 
 C = 16
@@ -104,12 +104,17 @@ def test_advance_moves_by_velocity_and_ego_motion():
     assert abs(float(moved.boxes[0, 6]) + math.pi / 2) < 1e-5
 
 
-def test_bev_iou_nearest():
+def test_bev_iou_rotated():
     a = torch.tensor([[0.0, 0, 0, 4, 2, 1, 0, 0, 0]])
-    assert torch.allclose(bev_iou_nearest(a, a), torch.ones(1))
+    assert torch.allclose(bev_iou(a, a), torch.ones(1))
     b = a.clone()
     b[0, 0] = 2.0  # half overlap along the length
-    assert torch.allclose(bev_iou_nearest(a, b), torch.tensor([4.0 / 12.0]), atol=1e-6)
+    assert torch.allclose(bev_iou(a, b), torch.tensor([4.0 / 12.0]), atol=1e-6)
     c = a.clone()
-    c[0, 6] = math.pi / 2  # rotated 90 degrees: snapped to the other axis
-    assert torch.allclose(bev_iou_nearest(a, c), torch.tensor([4.0 / 12.0]), atol=1e-6)
+    c[0, 6] = math.pi / 2  # rotated 90 degrees: a 2 x 2 square in common
+    assert torch.allclose(bev_iou(a, c), torch.tensor([4.0 / 12.0]), atol=1e-6)
+    # a diagonal heading and a tiny error: still a near-perfect overlap (nearest-axis IoU gives ~0.27)
+    d, e = a.clone(), a.clone()
+    d[0, 6], e[0, 6] = math.pi / 4 - 1e-3, math.pi / 4 + 1e-3
+    assert bev_iou(d, e)[0] > 0.98
+    assert bev_iou(a[:0], a[:0]).shape == (0,)

@@ -67,7 +67,8 @@ class MacCount:
         total: all counted MACs (``counted + sampling``).
         counted: MACs of the ops torch's counter knows (matmuls, convolutions, ...).
         sampling: MACs of grid_sample (deformable attention), which the counter does not see.
-        per_module: top-level module name -> MACs (sampling included).
+        per_module: top-level module name -> MACs (sampling included); modules of one class are summed
+            (``vehicle_pillars+infrastructure_pillars``; the trunk runs once per side).
     """
 
     total: int
@@ -105,22 +106,36 @@ def count_macs(model: nn.Module, frame: CooperativeFrame) -> MacCount:
     from letvic.models.lifecycle import Lifecycle
 
     was_training = model.training
+    grads = [p.requires_grad for p in model.parameters()]
     model.eval()
+    # no tensor may require grad (instead of torch.no_grad(), whose parameter inputs the counter's
+    # module tracker cannot hook)
+    model.requires_grad_(False)
     counter = FlopCounterMode(display=False, custom_mapping={torch.ops.aten.grid_sampler_2d: _grid_sampler_macs})
     try:
-        with torch.no_grad(), counter:
+        with counter:
             state = model.initial_state()
             model.step(model.prepare(frame, state, with_gt=False), state, Lifecycle(model.cfg.tracking))
     finally:
         model.train(was_training)
+        for p, g in zip(model.parameters(), grads):
+            p.requires_grad_(g)
     counts = counter.get_flop_counts()
     root = "Global"
     total_flops = sum(counts.get(root, {}).values())
     sampling = sum(v for k, v in counts.get(root, {}).items() if "grid_sampler" in str(k))
+    # step() is not forward(), so the counter names top-level modules by class: map back to attributes
+    names: dict[str, list[str]] = {}
+    for attr, child in model.named_children():
+        names.setdefault(type(child).__name__, []).append(attr)
     per_module: dict[str, int] = {}
     for key, ops in counts.items():
-        parts = key.split(".")
-        if key != root and len(parts) == 2:
-            per_module[parts[1]] = sum(ops.values()) // 2
+        if key != root and "." not in key:
+            label = "+".join(names.get(key, [key]))
+            if key == "ClassHead":
+                label = "heads.cls"
+            elif key == "BoxHead":
+                label = "heads.box"
+            per_module[label] = per_module.get(label, 0) + sum(ops.values()) // 2
     return MacCount(total=total_flops // 2, counted=(total_flops - sampling) // 2, sampling=sampling // 2,
                     per_module=per_module)

@@ -30,7 +30,7 @@ from torch import Tensor
 from letvic.models.box_coder import encode
 from letvic.models.config import LossConfig
 from letvic.models.inputs import GroundTruth
-from letvic.models.query_interaction import bev_iou_nearest
+from letvic.models.query_interaction import bev_iou
 from letvic.models.track_state import IdentityAssignment, QueryCandidates
 
 #: box-code entries used by the matching cost (centre, size, heading; not velocity)
@@ -179,7 +179,7 @@ class ClipMatcher:
             gt_ids = torch.as_tensor([self.identity_of(t) for t in gt.track_ids], dtype=torch.long,
                                      device=target.device)
             ids[matched] = gt_ids[target[matched]]
-            iou[matched] = bev_iou_nearest(candidates.boxes[matched].detach().float(), gt.boxes[target[matched]])
+            iou[matched] = bev_iou(candidates.boxes[matched].detach().float(), gt.boxes[target[matched]])
         return IdentityAssignment(ids=ids, keep=matched, miss_counts=torch.zeros_like(candidates.miss_counts),
                                   report=matched, next_id=candidates.next_id, iou=iou)
 

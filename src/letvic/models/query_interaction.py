@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -37,19 +38,30 @@ def _ffn(c: int, hidden: int, dropout: float) -> nn.Sequential:
                          nn.Dropout(dropout))
 
 
-def bev_iou_nearest(a: Tensor, b: Tensor) -> Tensor:
-    """Element-wise BEV IoU of box tensors a, b (N, 9) after snapping each yaw to the nearest axis (N,)."""
-    def aabb(x: Tensor) -> Tensor:
-        swap = torch.sin(x[:, 6]).abs() > torch.cos(x[:, 6]).abs()
-        ex = torch.where(swap, x[:, 4], x[:, 3]) / 2
-        ey = torch.where(swap, x[:, 3], x[:, 4]) / 2
-        return torch.stack([x[:, 0] - ex, x[:, 1] - ey, x[:, 0] + ex, x[:, 1] + ey], -1)
-    pa, pb = aabb(a), aabb(b)
-    iw = (torch.minimum(pa[:, 2], pb[:, 2]) - torch.maximum(pa[:, 0], pb[:, 0])).clamp_min(0)
-    ih = (torch.minimum(pa[:, 3], pb[:, 3]) - torch.maximum(pa[:, 1], pb[:, 1])).clamp_min(0)
-    inter = iw * ih
-    area = lambda p: (p[:, 2] - p[:, 0]) * (p[:, 3] - p[:, 1])  # noqa: E731
-    return inter / (area(pa) + area(pb) - inter).clamp_min(1e-6)
+def bev_iou(a: Tensor, b: Tensor) -> Tensor:
+    """Element-wise rotated BEV IoU of box tensors a, b (N, 9) -> (N,) (exact polygons, no gradient).
+
+    Used on the few matched queries of a frame only. (A nearest-axis approximation would flip a
+    45-degree box between its length and width and report IoU ~0.3 for a perfect prediction.)
+    """
+    from shapely.geometry import Polygon
+
+    from letvic.models.box_coder import tensor_to_boxes
+
+    if a.shape[0] == 0:
+        return a.new_zeros(0)
+    ca = tensor_to_boxes(a).corners_bev()
+    cb = tensor_to_boxes(b).corners_bev()
+    out = []
+    for pa, pb in zip(ca, cb):
+        if not (np.isfinite(pa).all() and np.isfinite(pb).all()):
+            out.append(0.0)
+            continue
+        ga, gb = Polygon(pa), Polygon(pb)
+        inter = ga.intersection(gb).area if ga.is_valid and gb.is_valid else 0.0
+        union = ga.area + gb.area - inter
+        out.append(inter / union if union > 1e-9 else 0.0)
+    return torch.tensor(out, dtype=a.dtype, device=a.device)
 
 
 def advance_tracks(state: TrackState, dt: float, T_curr_from_prev: Tensor | None, grid: BEVGrid) -> TrackState:
