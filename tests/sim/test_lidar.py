@@ -61,7 +61,8 @@ def test_box_face_distance_and_first_hit_wins():
 
 @pytest.mark.parametrize("fan", [False, True])
 def test_windowed_cast_equals_brute_force(fan):
-    kw = dict(azimuth_fov_deg=100.0, pitch_deg=12.0, height_m=6.0, beams=24) if fan else dict(height_m=1.9)
+    kw = (dict(azimuth_fov_deg=100.0, pitch_deg=12.0, height_m=6.0, beams=24) if fan
+          else dict(height_m=1.9, beam_layout="dense_horizon", beams=24))
     grid = _grid(**kw)
     rng = np.random.default_rng(3)
     n, m = 25, 12
@@ -121,6 +122,20 @@ def test_dropout_and_range_noise():
     noisy = _cast(noisy_grid, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
     assert 0.6 * len(base.points) < len(noisy.points) < 0.8 * len(base.points)
     assert np.std(noisy.points[:, 2] + 2.0) > 0.005
+
+
+def test_beam_layouts():
+    uniform = LidarConfig(beams=32).elevations_deg()
+    dense = LidarConfig(beams=32, beam_layout="dense_horizon").elevations_deg()
+    for el in (uniform, dense):
+        assert len(el) == 32 and el[0] == pytest.approx(-25.0) and el[-1] == pytest.approx(15.0)
+        assert np.all(np.diff(el) > 0)
+    in_band = lambda el: sum(-7.0 <= e <= 2.0 for e in el)  # noqa: E731
+    assert in_band(dense) >= 2 * in_band(uniform)
+    from letvic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="beam_layout"):
+        LidarConfig(beam_layout="nope").validate("vehicle_lidar")
 
 
 def test_fan_truncation_flag():

@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from letvic.errors import ConfigError
 
 
+BEAM_LAYOUTS: tuple[str, ...] = ("uniform", "dense_horizon")
+
+
 @dataclass(frozen=True)
 class LidarConfig:
     """A spinning (or fan-limited) LiDAR with a regular grid of rays in its own frame.
@@ -27,6 +30,8 @@ class LidarConfig:
         dropout: probability that a return is lost at random.
         height_m: mount height of the sensor above the ground (metres).
         pitch_deg: downward pitch of the sensor (degrees, positive looks down).
+        beam_layout: "uniform" (evenly spaced beams) or "dense_horizon" (like the 40-beam units of
+            V2X-Seq vehicles: 5/8 of the beams spaced finely within -7..+2 degrees, the rest coarse).
     """
 
     beams: int = 32
@@ -39,6 +44,7 @@ class LidarConfig:
     dropout: float = 0.05
     height_m: float = 1.9
     pitch_deg: float = 0.0
+    beam_layout: str = "uniform"
 
     def validate(self, name: str) -> None:
         if self.beams < 1:
@@ -49,10 +55,25 @@ class LidarConfig:
             raise ConfigError(f"{name}: azimuth_fov_deg must be in (0, 360] and azimuth_res_deg > 0")
         if self.max_range_m <= 0 or self.range_noise_m < 0 or not 0 <= self.dropout < 1:
             raise ConfigError(f"{name}: need max_range_m > 0, range_noise_m >= 0, 0 <= dropout < 1")
+        if self.beam_layout not in BEAM_LAYOUTS:
+            raise ConfigError(f"{name}.beam_layout must be one of {', '.join(BEAM_LAYOUTS)}, got {self.beam_layout!r}")
+
+    def elevations_deg(self) -> list[float]:
+        """The beam elevations in the sensor frame (degrees, ascending)."""
+        lo, hi, n = self.elevation_min_deg, self.elevation_max_deg, self.beams
+        if self.beam_layout == "uniform" or n < 8 or not lo < -7.0 < 2.0 < hi:
+            return [lo + (hi - lo) * i / max(n - 1, 1) for i in range(n)]
+        n_mid = (5 * n) // 8
+        n_low = (n - n_mid) * 2 // 3
+        n_high = n - n_mid - n_low
+        low = [lo + (-7.0 - lo) * i / n_low for i in range(n_low)]
+        mid = [-7.0 + 9.0 * i / max(n_mid - 1, 1) for i in range(n_mid)]
+        high = [2.0 + (hi - 2.0) * (i + 1) / n_high for i in range(n_high)]
+        return low + mid + high
 
 
 def _vehicle_lidar() -> LidarConfig:
-    return LidarConfig()
+    return LidarConfig(beam_layout="dense_horizon")
 
 
 def _infrastructure_lidar() -> LidarConfig:

@@ -57,7 +57,7 @@ class RayGrid:
     @classmethod
     def build(cls, config: LidarConfig, height_m: float | None = None, pitch_deg: float | None = None) -> RayGrid:
         """Rays for ``config``; ``height_m`` / ``pitch_deg`` override the configured mount (per sequence)."""
-        el = np.deg2rad(np.linspace(config.elevation_min_deg, config.elevation_max_deg, config.beams))
+        el = np.deg2rad(np.asarray(config.elevations_deg()))
         res = np.deg2rad(config.azimuth_res_deg)
         if config.azimuth_fov_deg >= 360.0:
             n = int(round(2 * np.pi / res))
@@ -146,7 +146,6 @@ def _windows(grid: RayGrid, corners_level: np.ndarray) -> _Windows:
     """
     A, B = len(grid.azimuth), len(grid.elevation)
     az_step = grid.azimuth[1] - grid.azimuth[0] if A > 1 else 1.0
-    el_step = grid.elevation[1] - grid.elevation[0] if B > 1 else 1.0
     c = corners_level @ grid.R_level_from_sensor  # to the sensor frame (R^T applied row-wise)
     center = c.mean(axis=1)
     rho_c = np.hypot(center[:, 0], center[:, 1])
@@ -161,8 +160,9 @@ def _windows(grid: RayGrid, corners_level: np.ndarray) -> _Windows:
     zmin, zmax = c[..., 2].min(axis=1), c[..., 2].max(axis=1)
     el_hi = np.arctan2(zmax, np.where(zmax > 0, rho_min, rho_max))
     el_lo = np.arctan2(zmin, np.where(zmin > 0, rho_max, rho_min))
-    r0 = np.clip(np.floor((el_lo - grid.elevation[0]) / el_step), 0, B).astype(np.int64)
-    r1 = np.clip(np.ceil((el_hi - grid.elevation[0]) / el_step) + 1, 0, B).astype(np.int64)
+    # beams may be unevenly spaced: the rows whose elevation lies in [el_lo, el_hi], one extra each side
+    r0 = np.clip(np.searchsorted(grid.elevation, el_lo, side="left") - 1, 0, B).astype(np.int64)
+    r1 = np.clip(np.searchsorted(grid.elevation, el_hi, side="right") + 1, 0, B).astype(np.int64)
     c0 = np.floor((lo_az - grid.azimuth[0]) / az_step).astype(np.int64)
     c1 = (np.ceil((hi_az - grid.azimuth[0]) / az_step) + 1).astype(np.int64)
     if grid.full_circle:
