@@ -143,3 +143,26 @@ def test_fan_truncation_flag():
     sweep = _cast(grid, [[10.0, 0.0, -2.0], [10.0, 7.0, -2.0]], [[2.0, 2.0, 2.0], [2.0, 6.0, 2.0]], [0.0, 0.0])
     assert not sweep.box_truncated[0]
     assert sweep.box_truncated[1]  # reaches beyond the 30-degree half field
+
+
+def test_ground_reflectivity_paints_markings():
+    from letvic.sim.world import LANE_WIDTH_M, build_intersection
+
+    world = build_intersection(np.random.default_rng(0), (2, 3), 3.0, (0, 1), (1, 2))
+    wa, wb = world.half_width
+    probe = np.array([
+        [40.0, 0.05],  # centre line of road A
+        [40.0, LANE_WIDTH_M / 2],  # middle of a lane
+        [wb + 1.0, 0.25],  # a zebra stripe
+        [wb + 1.0, 0.75],  # between stripes
+        [40.0, wa + 1.0],  # sidewalk
+    ])
+    r = world.ground_reflectivity(probe)
+    assert r[0] > 0.5 and r[2] > 0.5
+    assert r[1] == pytest.approx(0.10) and r[3] == pytest.approx(0.10)
+    assert r[4] == pytest.approx(0.25)
+    grid = _grid(height_m=2.0)
+    paint = _cast(grid, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+    painted = cast(grid, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), *_no_cyl(),
+                   rng=np.random.default_rng(0), ground_reflectivity=lambda xy: np.full(len(xy), 0.65))
+    assert painted.points[:, 3].mean() > 3 * paint.points[:, 3].mean()

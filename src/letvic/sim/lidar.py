@@ -15,6 +15,7 @@ fall-off) are applied to the surviving returns.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,7 +232,8 @@ def _hit_cylinder(d: np.ndarray, cxy: np.ndarray, radius: float, z0: float, z1: 
 
 def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: np.ndarray,
          box_reflectivity: np.ndarray, cyl_xy: np.ndarray, cyl_radius: np.ndarray, cyl_z0: np.ndarray,
-         cyl_z1: np.ndarray, cyl_reflectivity: np.ndarray, rng: np.random.Generator) -> Sweep:
+         cyl_z1: np.ndarray, cyl_reflectivity: np.ndarray, rng: np.random.Generator,
+         ground_reflectivity: Callable[[np.ndarray], np.ndarray] | None = None) -> Sweep:
     """Cast one sweep; all geometry is given in the sensor's level frame.
 
     Args:
@@ -241,6 +243,8 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
         cyl_xy: (M, 2) cylinder axes; cyl_radius: (M,); cyl_z0, cyl_z1: (M,) bottom / top (metres);
             cyl_reflectivity: (M,).
         rng: random generator for noise and drop-out.
+        ground_reflectivity: maps ground hit positions (P, 2), level frame, to reflectivity (P,)
+            (lane paint, sidewalks); a constant asphalt value when None.
 
     Returns:
         The ``Sweep`` (points in the level frame).
@@ -299,6 +303,9 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
     xyz = dirs.reshape(-1, 3)[keep] * t[:, None]
     ids = ident.reshape(-1)[keep]
     refl = np.concatenate([box_reflectivity, cyl_reflectivity, [GROUND_REFLECTIVITY]])[ids]  # -1 -> ground
+    if ground_reflectivity is not None:
+        on_ground = ids == GROUND_ID
+        refl[on_ground] = ground_reflectivity(xyz[on_ground, :2])
     inten = 255.0 * refl * (0.3 + 0.7 * cosb.reshape(-1)[keep]) * (1.0 - 0.4 * t / max_r)
     inten += 2.0 * rng.standard_normal(len(t), dtype=np.float32)
     points = np.concatenate([xyz, np.clip(inten, 0, 255)[:, None]], axis=1).astype(np.float32)

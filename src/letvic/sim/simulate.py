@@ -142,11 +142,17 @@ def _cast_in(grid: RayGrid, T_level_from_site: np.ndarray, boxes: Boxes3D, refle
     c = world.clutter
     cxyz = transform_points(T_level_from_site, np.concatenate([c.xy, np.zeros((len(c.xy), 1))], axis=1))
     dz = T_level_from_site[2, 3]
+    T_site_from_level = invert(T_level_from_site)
+
+    def ground(xy_level: np.ndarray) -> np.ndarray:
+        xy = xy_level @ T_site_from_level[:2, :2].T + T_site_from_level[:2, 3]
+        return world.ground_reflectivity(xy)
+
     sweep = cast(
         grid,
         np.concatenate([actors.center, bld.center]), np.concatenate([actors.size, bld.size]),
         np.concatenate([actors.yaw, bld.yaw]), np.concatenate([reflectivity, b.reflectivity]),
-        cxyz[:, :2], c.radius, c.z0 + dz, c.z1 + dz, c.reflectivity, rng,
+        cxyz[:, :2], c.radius, c.z0 + dz, c.z1 + dz, c.reflectivity, rng, ground_reflectivity=ground,
     )
     n = len(boxes)
     return Sweep(sweep.points, sweep.hit_id, sweep.box_points[:n], sweep.box_unoccluded[:n], sweep.box_truncated[:n]), actors

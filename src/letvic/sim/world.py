@@ -211,6 +211,30 @@ class Intersection:
         """Indices of the paths entering from ``direction`` (optionally one lane)."""
         return [i for i, p in enumerate(self.paths) if p.entry[0] == direction and (lane is None or p.entry[1] == lane)]
 
+    def ground_reflectivity(self, xy: np.ndarray) -> np.ndarray:
+        """(P,) reflectivity 0-1 of the ground at site positions ``xy`` (P, 2).
+
+        Asphalt 0.10, concrete sidewalks 0.25, lots behind them 0.18; paint 0.65: the centre line,
+        dashed lane dividers (3 m dash, 6 m gap), zebra stripes (0.5 m) over both roads.
+        """
+        x, y = np.abs(xy[:, 0]), np.abs(xy[:, 1])
+        wa, wb = self.half_width
+        out = np.full(len(xy), 0.18)
+        road_a, road_b = y < wa, x < wb
+        out[road_a | road_b] = 0.10
+        walk = (~road_a & ~road_b) & ((y < wa + SIDEWALK_M) | (x < wb + SIDEWALK_M))
+        out[walk] = 0.25
+        paint = np.zeros(len(xy), dtype=bool)
+        for along, across, half, lanes, w_other in ((x, y, wa, self.lanes[0], wb), (y, x, wb, self.lanes[1], wa)):
+            arm = (across < half) & (along > w_other + CROSSWALK_M)  # the road arm outside the junction
+            paint |= arm & (across < 0.1)  # centre line (solid)
+            for k in range(1, lanes):
+                paint |= arm & (np.abs(across - k * LANE_WIDTH_M) < 0.08) & (np.mod(along, 9.0) < 3.0)
+            zebra = (across < lanes * LANE_WIDTH_M) & (along > w_other) & (along < w_other + CROSSWALK_M)
+            paint |= zebra & (np.mod(across, 1.0) < 0.5)
+        out[paint] = 0.65
+        return out
+
 
 def _lane_point(direction: int, along: float, offset_right: float) -> np.ndarray:
     """Site xy of a point ``along`` metres in the travel direction from the centre, offset to the right."""
