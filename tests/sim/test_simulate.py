@@ -175,6 +175,13 @@ def test_simulate_writes_a_dataset_and_summary(tmp_path):
     assert 0.99 < summary.share_only_infrastructure + summary.share_only_vehicle + summary.share_both < 1.01
     assert "only by infrastructure" in summary.format()
     assert len(SPDDataset(tmp_path / "root", split="train")) == 5 * len(summary.split.train)
+    import json
+
+    from letvic.sim.simulate import PROVENANCE_FILE
+
+    prov = json.loads((tmp_path / "root" / PROVENANCE_FILE).read_text())
+    assert prov["config"]["sequences"] == 3 and prov["config"]["vehicle_lidar"]["beams"] == 16
+    assert prov["summary"]["frames"] == 15
 
 
 def test_split_shares():

@@ -34,6 +34,8 @@ BASE_TIMESTAMP_S = 1626155000.0
 #: infrastructure frame ids start here so that they never coincide with vehicle ids
 INFRA_FRAME_ID_BASE = 10000
 INFRA_SEQUENCE_ID_BASE = 5000
+#: file written at the dataset root with the simulator config and the summary figures
+PROVENANCE_FILE = "letvic_simulation.json"
 #: a frame pair "has cooperation" when the infrastructure labels an object this close to the ego (metres)
 COOPERATION_RADIUS_M = 51.2
 
@@ -332,7 +334,7 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
     split = make_split(ids, config.split_fractions, config.seed)
     writer.finish(split)
     total = max(1, sum(counts.values()))
-    return SimSummary(
+    summary = SimSummary(
         root=Path(out_dir), sequences=config.sequences, frames=len(coop_n), split=split,
         objects_per_frame=float(np.mean(coop_n)), vehicle_points_per_frame=float(np.mean(veh_pts)),
         infrastructure_points_per_frame=float(np.mean(inf_pts)), share_only_infrastructure=counts["inf"] / total,
@@ -340,3 +342,17 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
         share_cooperative_frames=float(np.mean(coop_frames)),
         seconds=time.perf_counter() - start,
     )
+    _write_provenance(Path(out_dir) / PROVENANCE_FILE, config, summary)
+    return summary
+
+
+def _write_provenance(path: Path, config: SimConfig, summary: SimSummary) -> None:
+    """Record the config and the closing figures next to the dataset (ignored by SPD readers)."""
+    import dataclasses
+    import json
+
+    from letvic import __version__
+
+    figures = {k: v for k, v in dataclasses.asdict(summary).items() if k not in ("root", "split")}
+    path.write_text(json.dumps({"letvic_version": __version__, "config": dataclasses.asdict(config),
+                                "summary": figures}, indent=1))
