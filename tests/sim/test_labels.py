@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 
 from letvic.geometry.boxes import Boxes3D
 from letvic.geometry.transforms import compose, invert, make_transform, rotation_z, transform_points

@@ -24,7 +24,7 @@ from letvic.geometry.transforms import compose, invert, make_transform, rotation
 from letvic.sim.actors import Snapshot, Traffic, simulate_traffic
 from letvic.sim.config import SimConfig
 from letvic.sim.ego import T_site_from_ego, lidar_mount, localization_noise, plan_ego, written_pose
-from letvic.sim.labels import (CalibrationError, SideObservation, TrackIdBook, cooperative_labels, side_labels,
+from letvic.sim.labels import (CalibrationError, TrackIdBook, cooperative_labels, side_labels,
                                system_error_offset)
 from letvic.sim.lidar import RayGrid, Sweep, cast
 from letvic.sim.world import Intersection, build_intersection
