@@ -253,3 +253,17 @@ def test_roadside_placement_gives_less_cooperation(tmp_path):
     b = simulate(tmp_path / "sparse", sparse, progress=False)
     assert a.share_cooperative_frames > 0.8
     assert b.share_cooperative_frames < a.share_cooperative_frames - 0.2
+
+
+@pytest.mark.slow
+def test_demo_preset_end_to_end(tmp_path):
+    """The full demo preset: written, readable, statistics within sane bounds (about 10-30 s)."""
+    summary = simulate(tmp_path / "demo", preset("demo"), progress=False)
+    assert summary.frames == 180
+    assert 30000 < summary.vehicle_points_per_frame < 60000
+    assert 30000 < summary.infrastructure_points_per_frame < 80000
+    assert 15 < summary.objects_per_frame < 80
+    assert 0.05 < summary.share_only_infrastructure < 0.5
+    assert 0.05 < summary.share_only_vehicle < 0.6
+    assert summary.share_cooperative_frames > 0.6
+    assert len(SPDDataset(tmp_path / "demo")) == 180

@@ -141,3 +141,23 @@ def test_actors_rarely_overlap(scenes):
                 overlaps += sum(polys[i].intersection(polys[j]).area > 0.05 for j in near)
             snapshots += 1
     assert overlaps <= 0.1 * snapshots, (overlaps, snapshots)
+
+
+def test_actors_enter_and_leave(scenes):
+    for _, _, traffic in scenes:
+        present = np.isfinite(traffic.s)
+        first, last = present[0], present[-1]
+        entered = (~first & present.any(axis=0)).sum()
+        left = (present.any(axis=0) & ~last).sum()
+        assert entered >= 3 and left >= 3
+
+
+def test_ego_speed_is_in_the_configured_range(scenes):
+    cfg = SimConfig()
+    for _, ego, traffic in scenes:
+        assert cfg.ego_speed_mps[0] <= ego.desired_speed <= cfg.ego_speed_mps[1]
+        s = traffic.s[:, traffic.ego_uid]
+        v = np.diff(s) / np.diff(traffic.times)
+        v = v[np.isfinite(v)]
+        assert v.max() <= cfg.ego_speed_mps[1] + 0.5
+        assert v.min() >= 0.0
