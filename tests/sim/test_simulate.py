@@ -267,3 +267,21 @@ def test_demo_preset_end_to_end(tmp_path):
     assert 0.05 < summary.share_only_vehicle < 0.6
     assert summary.share_cooperative_frames > 0.6
     assert len(SPDDataset(tmp_path / "demo")) == 180
+
+
+def test_dropped_infrastructure_frames_fall_back_to_vehicle_only(tmp_path):
+    cfg = tiny(sequences=1, seconds=1.0, infra_drop_rate=0.4)
+    seqs, ds = _write(tmp_path, cfg)
+    dropped = seqs[0].truth.dropped_infrastructure_frames
+    assert 0 < len(dropped) < cfg.frames_per_sequence
+    assert len(ds) == cfg.frames_per_sequence  # every vehicle frame stays a cooperative entry
+    frames = [ds[i] for i in range(len(ds))]
+    assert sum(f.infrastructure is None for f in frames) == len(dropped)
+    assert ds.stats.missing_infrastructure_frames == len(dropped)
+    # dropping frames changes nothing else: the written frames equal those of the loss-free run
+    full = simulate_sequence(cfg.replace(infra_drop_rate=0.0), 0, 0, INFRA_FRAME_ID_BASE)
+    kept = {f.frame_id: f for f in seqs[0].record.infrastructure_frames}
+    for f in full.record.infrastructure_frames:
+        assert (f.frame_id in kept) != (f.frame_id in dropped)
+        if f.frame_id in kept:
+            assert np.array_equal(f.points, kept[f.frame_id].points)

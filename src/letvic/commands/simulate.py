@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="per-frame noise of the written ego pose (m)")
     parser.add_argument("--phase-max-ms", type=float, default=None, metavar="MS",
                         help="largest infrastructure clock phase (ms, default 60)")
+    parser.add_argument("--infra-drop-rate", type=float, default=None, metavar="P",
+                        help="share of infrastructure sweeps lost in transmission (default 0)")
     parser.add_argument("--min-points", type=int, default=None, metavar="N", help="points needed for a label")
     parser.add_argument("--vehicle-beams", type=int, default=None, metavar="B", help="vehicle LiDAR beams")
     parser.add_argument("--infra-beams", type=int, default=None, metavar="B", help="infrastructure LiDAR beams")
@@ -47,7 +49,8 @@ def config_from_args(args: argparse.Namespace):
     for flag, name in (("sequences", "sequences"), ("seconds", "seconds"), ("seed", "seed"),
                        ("frame_rate", "frame_rate_hz"), ("calib_error_m", "calib_error_m"),
                        ("calib_error_deg", "calib_error_deg"), ("system_error_fraction", "system_error_fraction"),
-                       ("localization_noise_m", "localization_noise_m"), ("min_points", "min_points")):
+                       ("localization_noise_m", "localization_noise_m"), ("min_points", "min_points"),
+                       ("infra_drop_rate", "infra_drop_rate")):
         value = getattr(args, flag)
         if value is not None:
             changes[name] = value

@@ -103,6 +103,9 @@ class SimConfig:
         system_error_fraction: ``system_error_offset`` estimates this share of the true (dx, dy) error.
         system_error_noise_m: standard deviation of the noise on ``system_error_offset`` (metres).
         localization_noise_m, localization_noise_deg: per-frame noise of the written novatel_to_world.
+        infra_drop_rate: share of infrastructure sweeps lost (not written; the cooperative entry still
+            names them, as a dropped frame looks in the real data, and readers fall back to
+            vehicle-only there). The cooperative labels stay the union of both sides.
         min_points: an actor is labelled by a side when it has at least this many points there.
         lanes_per_direction: (min, max) lanes per direction, drawn per road and sequence.
         vehicle_rate_per_lane_hz: Poisson arrival rate of vehicles per entry lane (1/s).
@@ -136,6 +139,7 @@ class SimConfig:
     system_error_noise_m: float = 0.1
     localization_noise_m: float = 0.02
     localization_noise_deg: float = 0.05
+    infra_drop_rate: float = 0.0
     min_points: int = 5
     lanes_per_direction: tuple[int, int] = (2, 3)
     vehicle_rate_per_lane_hz: float = 0.12
@@ -173,6 +177,8 @@ class SimConfig:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.system_error_fraction <= 1:
             raise ConfigError(f"system_error_fraction must be in [0, 1], got {self.system_error_fraction}")
+        if not 0 <= self.infra_drop_rate < 1:
+            raise ConfigError(f"infra_drop_rate must be in [0, 1), got {self.infra_drop_rate}")
         if self.min_points < 1:
             raise ConfigError(f"min_points must be >= 1, got {self.min_points}")
         lo, hi = self.lanes_per_direction

@@ -46,6 +46,7 @@ class SequenceTruth:
 
     Attributes:
         infra_phase_s: t_v - t_i of every pair (seconds).
+        dropped_infrastructure_frames: ids of the infrastructure frames not written (``infra_drop_rate``).
         calibration_error: the planted error of virtuallidar_to_world.
         T_world_from_inf_true: (4, 4) the true infrastructure virtual-LiDAR pose.
         T_world_from_veh_lidar_true: (K, 4, 4) true vehicle LiDAR poses per frame.
@@ -53,6 +54,7 @@ class SequenceTruth:
     """
 
     infra_phase_s: float
+    dropped_infrastructure_frames: list[str]
     calibration_error: CalibrationError
     T_world_from_inf_true: np.ndarray
     T_world_from_veh_lidar_true: np.ndarray
@@ -199,6 +201,8 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
     T_world_from_inf_written = calib_err.apply(T_world_from_inf)
     reference_inf = transform_points(T_inf_from_site, np.zeros((1, 3)))[0]
 
+    # a separate stream, so that dropping frames does not change anything else of the sequence
+    drop_rng = np.random.default_rng(np.random.SeedSequence([int(config.seed), int(index), 1]))
     seq_id = f"{index:04d}"
     inf_seq_id = f"{INFRA_SEQUENCE_ID_BASE + index:04d}"
     loc = f"sim_{config.seed}_{index:04d}"
@@ -209,6 +213,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
     veh_pts, inf_pts, coop_n, coop_frames = [], [], [], []
     counts = {"veh": 0, "inf": 0, "veh_inf": 0}
     T_true = []
+    dropped_ids: list[str] = []
     for k in range(config.frames_per_sequence):
         t_v = 0.1 + k / config.frame_rate_hz
         t_i = t_v - phase
@@ -246,8 +251,12 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
                                      config.system_error_fraction, sys_noise)
         veh_frames.append(AgentFrame(AgentRole.VEHICLE, vid, seq_id, t0 + t_v, sweep_v.points, T_world_from_ego_written,
                                      mount, obs_v.labels, loc))
-        inf_frames.append(AgentFrame(AgentRole.INFRASTRUCTURE, iid, inf_seq_id, t0 + t_i, sweep_i.points,
-                                     T_world_from_inf_written, np.eye(4), obs_i.labels, loc))
+        dropped = config.infra_drop_rate > 0 and drop_rng.random() < config.infra_drop_rate
+        if dropped:
+            dropped_ids.append(iid)
+        else:
+            inf_frames.append(AgentFrame(AgentRole.INFRASTRUCTURE, iid, inf_seq_id, t0 + t_i, sweep_i.points,
+                                         T_world_from_inf_written, np.eye(4), obs_i.labels, loc))
         pairs.append(CooperativePair(vid, iid, offset, coop))
         T_true.append(compose(T_world_from_ego_true, mount))
         veh_pts.append(len(sweep_v.points))
@@ -260,7 +269,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         if on_frame is not None:
             on_frame()
     record = SequenceRecord(seq_id, inf_seq_id, veh_frames, inf_frames, pairs)
-    truth = SequenceTruth(phase, calib_err, T_world_from_inf, np.stack(T_true), world, traffic)
+    truth = SequenceTruth(phase, dropped_ids, calib_err, T_world_from_inf, np.stack(T_true), world, traffic)
     return SimulatedSequence(record, truth, veh_pts, inf_pts, coop_n, counts, coop_frames)
 
 
