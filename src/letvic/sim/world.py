@@ -381,10 +381,13 @@ def build_intersection(rng: np.random.Generator, lanes_range: tuple[int, int], i
                     else:
                         add_cyl(x, y, rng.uniform(0.15, 0.3), 0.0, rng.uniform(2.5, 3.5), 0.35)
                         add_cyl(x, y, rng.uniform(1.2, 2.2), rng.uniform(2.5, 3.5), rng.uniform(5.0, 8.0), 0.45)
-    pole_h = 0.0  # filled by the caller's sensor height; a thin mast below the sensor
-    add_cyl(infra_xy[0] + 0.4 * np.cos(infra_yaw + np.pi), infra_xy[1] + 0.4 * np.sin(infra_yaw + np.pi), 0.15, pole_h,
-            5.0, 0.6)
-    clutter = Cylinders(np.array(cx).reshape(-1, 2), np.array(cr), np.array(cz0), np.array(cz1), np.array(crefl))
+    # the mast, just behind the sensor (out of its forward fan) and below the lowest mount height
+    behind = infra_xy - 0.4 * _unit(infra_yaw)
+    add_cyl(behind[0], behind[1], 0.15, 0.0, 5.0, 0.6)
+    cxy, crad = np.array(cx).reshape(-1, 2), np.array(cr)
+    clear = np.linalg.norm(cxy - infra_xy, axis=1) - crad > 1.0  # nothing grows around the sensor...
+    clear[-1] = True  # ...except its own mast
+    clutter = Cylinders(cxy[clear], crad[clear], np.array(cz0)[clear], np.array(cz1)[clear], np.array(crefl)[clear])
 
     # parked vehicles in the parking strips, away from the intersection; a few traffic cones
     parked: list[ParkedObject] = []
