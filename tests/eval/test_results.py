@@ -115,6 +115,8 @@ def _valid_payload():
         (lambda e: e.update(rotation=[0.0, 0.0, 0.0, 0.0]), "rotation", "zero quaternion"),
         (lambda e: e.update(sample_token="000004"), "sample_token", "differs"),
         (lambda e: e.update(translation=[1.0, 2.0]), "translation", "3 numbers"),
+        (lambda e: e.update(tracking_id="7"), "tracking_id", "repeats results['000003'][0]"),
+        (lambda e: e.update(tracking_id=""), "tracking_id", "non-empty"),
     ],
 )
 def test_validation_names_the_entry(tmp_path, mutate, field, fragment):

@@ -23,7 +23,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from letvic.errors import DataFormatError
+from letvic.eval.filtering import in_class_range
+from letvic.eval.ground_truth import GroundTruth, GroundTruthFrame
 from letvic.eval.protocol import SPD_NUSCENES_V1, EvalProtocol
+from letvic.eval.results import ResultKind, Results, SampleBoxes
 
 #: The devkit's tracking metric names (``nuscenes.eval.tracking.constants.TRACKING_METRICS``).
 TRACKING_METRIC_NAMES: tuple[str, ...] = (
@@ -185,11 +188,10 @@ class TrackingMetrics:
         }
 
 
-def _filtered_inputs(gt, results, protocol: EvalProtocol, kind: str):
+def _filtered_inputs(
+    gt: GroundTruth, results: Results, protocol: EvalProtocol, kind: str
+) -> tuple[list[GroundTruthFrame], dict[str, SampleBoxes], int]:
     """Range-filtered GT frames and predictions (dict by token), plus the count of missing frames."""
-    from letvic.eval.filtering import in_class_range
-    from letvic.eval.ground_truth import GroundTruthFrame
-
     unknown = [t for t in results.samples if t not in gt.frames]
     if unknown:
         raise DataFormatError(
@@ -215,7 +217,11 @@ def _filtered_inputs(gt, results, protocol: EvalProtocol, kind: str):
 
 
 def evaluate_detection(
-    gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, classes=None, workers: int = 1
+    gt: GroundTruth,
+    results: Results,
+    protocol: EvalProtocol = SPD_NUSCENES_V1,
+    classes: tuple[str, ...] | None = None,
+    workers: int = 1,
 ) -> DetectionMetrics:
     """nuScenes detection metrics of ``results`` against ``gt``.
 
@@ -231,8 +237,7 @@ def evaluate_detection(
     Raises:
         DataFormatError: a results sample token is not a GT frame.
     """
-    from letvic.eval import devkit
-    from letvic.eval.results import ResultKind
+    from letvic.eval import devkit  # imports nuscenes: only when metrics are computed
 
     start = time.perf_counter()
     if results.kind is ResultKind.TRACKING:
@@ -246,7 +251,9 @@ def evaluate_detection(
     return DetectionMetrics(protocol.name, per_class, len(gt_frames), missing, time.perf_counter() - start)
 
 
-def evaluate_tracking(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, workers: int = 1) -> TrackingMetrics:
+def evaluate_tracking(
+    gt: GroundTruth, results: Results, protocol: EvalProtocol = SPD_NUSCENES_V1, workers: int = 1
+) -> TrackingMetrics:
     """nuScenes tracking metrics (tracking_nips_2019 algorithm) of tracking ``results``.
 
     ``workers`` processes share the per-class accumulations (the result does not depend on it).
@@ -255,8 +262,7 @@ def evaluate_tracking(gt, results, protocol: EvalProtocol = SPD_NUSCENES_V1, wor
         ValueError: ``results`` is a detection results file.
         DataFormatError: a results sample token is not a GT frame.
     """
-    from letvic.eval import devkit
-    from letvic.eval.results import ResultKind
+    from letvic.eval import devkit  # imports nuscenes: only when metrics are computed
 
     if results.kind is not ResultKind.TRACKING:
         raise ValueError("tracking metrics need a tracking results file (entries with tracking_id)")

@@ -360,7 +360,8 @@ def parse_results(
     Raises:
         DataFormatError: naming the entry (``results['000009'][3]``) and the field, for a missing
             field, a wrong class name, a NaN / non-number, a non-positive size, a zero quaternion,
-            an unknown or mismatched sample token, or too many boxes in a sample.
+            an unknown or mismatched sample token, a tracking id repeated within a sample, or too
+            many boxes in a sample.
     """
     if not isinstance(payload, Mapping):
         raise DataFormatError(path, "expected a JSON object with 'meta' and 'results'")
@@ -406,6 +407,7 @@ def parse_results(
         quat = np.zeros((n, 4))
         vel = np.zeros((n, 2))
         names, scores, ids = [], np.zeros(n), []
+        seen_ids: dict[str, str] = {}
         for i, entry in enumerate(entries):
             where = f"results[{token!r}][{i}]"
             if not isinstance(entry, Mapping):
@@ -441,6 +443,12 @@ def parse_results(
                 if isinstance(tid, bool) or not isinstance(tid, (str, int)) or str(tid) == "":
                     raise DataFormatError(path, f"{where}: expected a non-empty string id, got {tid!r}",
                                           field="tracking_id")
+                if str(tid) in seen_ids:
+                    raise DataFormatError(
+                        path, f"{where}: tracking_id {tid!r} repeats {seen_ids[str(tid)]} in the same sample "
+                        "(one box per track and sample)", field="tracking_id",
+                    )
+                seen_ids[str(tid)] = f"results[{token!r}][{i}]"
                 ids.append(str(tid))
             else:
                 if not isinstance(entry["attribute_name"], str):
