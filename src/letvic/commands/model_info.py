@@ -41,14 +41,14 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"letvic model-info: preset {args.preset}" + (" (LET-V)" if not cfg.use_infrastructure else ""))
-    print(f"{"module":40s} {'parameters':>14s}")
+    print(f"{'module':40s} {'parameters':>14s}")
     for name, n in params.items():
         print(f"{name:40s} {n:14,d}")
-    print(f"{"total":40s} {total:14,d}   ({total / 1e6:.2f} M; paper 30.11 M, {100 * (total / PAPER_PARAMS - 1):+.1f} %)")
+    print(f"{'total':40s} {total:14,d}   ({total / 1e6:.2f} M; paper 30.11 M, {100 * (total / PAPER_PARAMS - 1):+.1f} %)")
     if macs is not None:
-        print(f"\n{"module":40s} {'GMAC / frame':>14s}")
+        print(f"\n{'module':40s} {'GMAC / frame':>14s}")
         for name, n in macs.per_module.items():
             print(f"{name:40s} {n / 1e9:14.2f}")
-        print(f"{"total":40s} {macs.total / 1e9:14.2f}   (counted {macs.counted / 1e9:.2f} + sampling "
+        print(f"{'total':40s} {macs.total / 1e9:14.2f}   (counted {macs.counted / 1e9:.2f} + sampling "
               f"{macs.sampling / 1e9:.2f}; paper 514.86 G)")
     return 0
