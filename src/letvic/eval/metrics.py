@@ -133,8 +133,9 @@ class TrackingClassMetrics:
         recall, motar: at the threshold of best MOTA.
         mota, motp: CLEAR MOT (MOTP in metres), at the threshold of best MOTA.
         gt, tp, fp, fn, ids, frag, mt, ml: counts at that threshold.
-        faf: false alarms per frame; tid, lgd: track initialisation duration, longest gap
-            duration (the devkit counts 0.5 s per frame).
+        faf: false alarms per 100 frames (the devkit's ``faf`` multiplies by 100); tid, lgd: track
+            initialisation duration, longest gap duration in "seconds" of the devkit's fixed
+            0.5 s per frame (nuScenes' 2 Hz): at SPD's 10 Hz divide by 5 for real seconds.
     """
 
     amota: float
