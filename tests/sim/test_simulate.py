@@ -165,6 +165,16 @@ def test_default_sensor_statistics_are_sane():
     pts = seq.record.vehicle_frames[0].points
     assert np.linalg.norm(pts[:, :3], axis=1).max() <= cfg.vehicle_lidar.max_range_m + 0.5
     assert pts[:, 3].min() >= 0 and pts[:, 3].max() <= 255
+    # both clouds and their labels sit inside the model's height ranges (LET-VIC: z in [-5, 3] m)
+    from letvic.models.config import INFRASTRUCTURE_RANGE, VEHICLE_RANGE
+
+    for frame, rng_ in ((seq.record.vehicle_frames[0], VEHICLE_RANGE), (seq.record.infrastructure_frames[0],
+                                                                         INFRASTRUCTURE_RANGE)):
+        z = frame.points[:, 2]
+        assert ((z >= rng_[2]) & (z <= rng_[5])).mean() > 0.95
+        assert (np.abs(frame.labels.boxes.center[:, 2]) < 4).all()
+    inf = seq.record.infrastructure_frames[0]
+    assert np.median(inf.points[:, 2]) == pytest.approx(-cfg.virtual_lidar_height_m, abs=0.3)  # mostly ground
 
 
 def test_simulate_writes_a_dataset_and_summary(tmp_path):

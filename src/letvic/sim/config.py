@@ -103,6 +103,10 @@ class SimConfig:
         system_error_fraction: ``system_error_offset`` estimates this share of the true (dx, dy) error.
         system_error_noise_m: standard deviation of the noise on ``system_error_offset`` (metres).
         localization_noise_m, localization_noise_deg: per-frame noise of the written novatel_to_world.
+        virtual_lidar_height_m: height above the ground of the origin of the written infrastructure
+            frame (metres). SPD's virtual LiDAR frame is gravity-aligned and its z = 0 plane is not the
+            ground; LET-VIC's infrastructure range (z in [-5, 3] m) implies the ground lies well inside
+            it, so the frame sits on the sensor's vertical line at this height, not at the sensor.
         infra_drop_rate: share of infrastructure sweeps lost (not written; the cooperative entry still
             names them, as a dropped frame looks in the real data, and readers fall back to
             vehicle-only there). The cooperative labels stay the union of both sides.
@@ -139,6 +143,7 @@ class SimConfig:
     system_error_noise_m: float = 0.1
     localization_noise_m: float = 0.02
     localization_noise_deg: float = 0.05
+    virtual_lidar_height_m: float = 2.0
     infra_drop_rate: float = 0.0
     min_points: int = 5
     lanes_per_direction: tuple[int, int] = (2, 3)
@@ -177,6 +182,8 @@ class SimConfig:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.system_error_fraction <= 1:
             raise ConfigError(f"system_error_fraction must be in [0, 1], got {self.system_error_fraction}")
+        if not 0 <= self.virtual_lidar_height_m <= 10:
+            raise ConfigError(f"virtual_lidar_height_m must be in [0, 10] m, got {self.virtual_lidar_height_m}")
         if not 0 <= self.infra_drop_rate < 1:
             raise ConfigError(f"infra_drop_rate must be in [0, 1), got {self.infra_drop_rate}")
         if self.min_points < 1:

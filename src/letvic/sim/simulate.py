@@ -195,8 +195,14 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
     sys_noise = rng.normal(0.0, config.system_error_noise_m, 2) if config.system_error_noise_m > 0 else np.zeros(2)
 
     T_world_from_site = world.T_world_from_site
-    T_site_from_inf = make_transform(rotation_z(world.infra_yaw), world.infra_position + [0.0, 0.0, infra_h])
+    # the sensor's level frame (where rays are cast) and the written virtual LiDAR frame: same axes and
+    # vertical line, origins ``infra_h`` and ``virtual_lidar_height_m`` above the ground
+    T_site_from_sensor = make_transform(rotation_z(world.infra_yaw), world.infra_position + [0.0, 0.0, infra_h])
+    T_sensor_from_site = invert(T_site_from_sensor)
+    T_site_from_inf = make_transform(rotation_z(world.infra_yaw),
+                                     world.infra_position + [0.0, 0.0, config.virtual_lidar_height_m])
     T_inf_from_site = invert(T_site_from_inf)
+    T_inf_from_sensor = compose(T_inf_from_site, T_site_from_sensor)
     T_world_from_inf = compose(T_world_from_site, T_site_from_inf)
     T_world_from_inf_written = calib_err.apply(T_world_from_inf)
     reference_inf = transform_points(T_inf_from_site, np.zeros((1, 3)))[0]
@@ -234,8 +240,10 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
 
         # infrastructure sweep at t_i (sees the ego car too)
         snap_i = traffic.snapshot(t_i)
-        sweep_i, boxes_i = _cast_in(inf_grid, T_inf_from_site, _site_boxes(snap_i), snap_i.reflectivity, world, rng)
-        boxes_i = Boxes3D(boxes_i.center, boxes_i.size, boxes_i.yaw, boxes_i.velocity, "infrastructure_lidar")
+        sweep_i, boxes_i = _cast_in(inf_grid, T_sensor_from_site, _site_boxes(snap_i), snap_i.reflectivity, world,
+                                    rng)
+        boxes_i = boxes_i.transform(T_inf_from_sensor, "infrastructure_lidar")
+        inf_points = transform_points(T_inf_from_sensor, sweep_i.points)
         obs_i = side_labels(boxes_i, snap_i.uid, snap_i.spd_type, sweep_i.box_points, sweep_i.box_unoccluded,
                             sweep_i.box_truncated, config.min_points, books["inf"], "inf", iid)
 
@@ -255,7 +263,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         if dropped:
             dropped_ids.append(iid)
         else:
-            inf_frames.append(AgentFrame(AgentRole.INFRASTRUCTURE, iid, inf_seq_id, t0 + t_i, sweep_i.points,
+            inf_frames.append(AgentFrame(AgentRole.INFRASTRUCTURE, iid, inf_seq_id, t0 + t_i, inf_points,
                                          T_world_from_inf_written, np.eye(4), obs_i.labels, loc))
         pairs.append(CooperativePair(vid, iid, offset, coop))
         T_true.append(compose(T_world_from_ego_true, mount))
