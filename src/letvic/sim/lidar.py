@@ -307,7 +307,7 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
         on_ground = ids == GROUND_ID
         refl[on_ground] = ground_reflectivity(xyz[on_ground, :2])
     inten = 255.0 * refl * (0.3 + 0.7 * cosb.reshape(-1)[keep]) * (1.0 - 0.4 * t / max_r)
-    inten += 2.0 * rng.standard_normal(len(t), dtype=np.float32)
+    inten += rng.uniform(-3.5, 3.5, len(t)).astype(np.float32)  # speckle, std 2
     points = np.concatenate([xyz, np.clip(inten, 0, 255)[:, None]], axis=1).astype(np.float32)
     box_points = np.bincount(ids[ids >= 0], minlength=n_box + n_cyl)[:n_box].astype(np.int64)
     return Sweep(points, ids, box_points, unocc, trunc)
