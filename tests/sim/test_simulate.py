@@ -56,6 +56,18 @@ def test_determinism_for_a_seed():
     assert not np.array_equal(c.record.vehicle_frames[0].points[:100], a.record.vehicle_frames[0].points[:100])
 
 
+def test_error_magnitudes_do_not_change_the_scene():
+    """Zeroing calibration error, localisation noise and phase keeps scene, motion and sensor noise."""
+    a = simulate_sequence(tiny(sequences=1), 0, 0, INFRA_FRAME_ID_BASE)
+    b = simulate_sequence(tiny(sequences=1, calib_error_m=0.0, calib_error_deg=0.0, localization_noise_m=0.0,
+                               localization_noise_deg=0.0, system_error_noise_m=0.0), 0, 0, INFRA_FRAME_ID_BASE)
+    assert np.array_equal(a.record.vehicle_frames[2].points, b.record.vehicle_frames[2].points)
+    assert np.array_equal(a.record.infrastructure_frames[2].points, b.record.infrastructure_frames[2].points)
+    assert not np.allclose(a.record.infrastructure_frames[2].T_world_from_ego,
+                           b.record.infrastructure_frames[2].T_world_from_ego)
+    assert np.allclose(b.record.infrastructure_frames[2].T_world_from_ego, b.truth.T_world_from_inf_true)
+
+
 def test_infrastructure_clock_phase():
     cfg = tiny(sequences=3, infra_phase_max_s=0.06)
     phases = []

@@ -41,11 +41,9 @@ def T_site_from_ego(traffic: Traffic, t: float) -> np.ndarray:
 
 def localization_noise(rng: np.random.Generator, sigma_m: float, sigma_deg: float) -> np.ndarray:
     """(4, 4) small random rigid perturbation (ground-plane translation and yaw) of a pose."""
-    if sigma_m == 0 and sigma_deg == 0:
-        return np.eye(4)
-    dx, dy = rng.normal(0.0, sigma_m, 2) if sigma_m > 0 else (0.0, 0.0)
-    dyaw = np.deg2rad(rng.normal(0.0, sigma_deg)) if sigma_deg > 0 else 0.0
-    return make_transform(rotation_z(dyaw), [dx, dy, 0.0])
+    z = rng.standard_normal(3)  # drawn even for zero sigmas: the random stream does not depend on them
+    dx, dy = z[:2] * sigma_m
+    return make_transform(rotation_z(np.deg2rad(z[2] * sigma_deg)), [dx, dy, 0.0])
 
 
 def written_pose(T_true: np.ndarray, noise: np.ndarray) -> np.ndarray:

@@ -184,15 +184,18 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
     traffic = simulate_traffic(rng, world, ego, config.seconds, config.warmup_s, config.sim_dt_s,
                                config.vehicle_rate_per_lane_hz, config.cyclist_share, config.pedestrians,
                                config.signal_green_s)
-    phase = float(rng.uniform(0.0, config.infra_phase_max_s)) if config.infra_phase_max_s > 0 else 0.0
+    # every draw below is made whatever its magnitude, so that changing a magnitude (even to zero)
+    # keeps the rest of the sequence (scene, motion, noise) unchanged
+    phase = float(rng.uniform(0.0, 1.0)) * config.infra_phase_max_s
     icfg = config.infrastructure_lidar
     infra_h = float(icfg.height_m * rng.uniform(0.85, 1.15))
-    infra_pitch = float(icfg.pitch_deg + rng.uniform(-2.0, 2.0)) if icfg.pitch_deg else 0.0
+    pitch_jitter = float(rng.uniform(-2.0, 2.0))
+    infra_pitch = icfg.pitch_deg + pitch_jitter if icfg.pitch_deg else 0.0
     veh_grid = RayGrid.build(config.vehicle_lidar)
     inf_grid = RayGrid.build(icfg, height_m=infra_h, pitch_deg=infra_pitch)
     mount = lidar_mount(config.vehicle_lidar.height_m, np.deg2rad(rng.uniform(-1.0, 1.0)))
     calib_err = CalibrationError.draw(rng, config.calib_error_m, config.calib_error_deg)
-    sys_noise = rng.normal(0.0, config.system_error_noise_m, 2) if config.system_error_noise_m > 0 else np.zeros(2)
+    sys_noise = rng.standard_normal(2) * config.system_error_noise_m
 
     T_world_from_site = world.T_world_from_site
     # the sensor's level frame (where rays are cast) and the written virtual LiDAR frame: same axes and
