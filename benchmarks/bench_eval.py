@@ -3,9 +3,10 @@
 Generates, in memory, 3316 cooperative frames in 21 sequences (the SPD val split) with ~30 GT boxes
 per frame (cars, pedestrians, bicycles, traffic cones on persistent tracks) and ~50 predicted boxes
 per frame (noisy detections of most GT boxes with occasional id switches, plus short false-positive
-tracks), then times: GT building, results conversion, results file write + validating read, the
-detection metrics and the tracking metrics (nuscenes-devkit algorithm layer). Target: detection +
-tracking <= 5 minutes on 2 cores.
+tracks), then times: GT building, results conversion, results file write + validating read, and the
+evaluation (detection + tracking metrics by the nuscenes-devkit algorithm layer, in one pool of
+``--workers`` processes, as ``letvic evaluate`` runs it; ``--separate`` also times the two
+separate calls). Target: <= 5 minutes on 2 cores.
 
     python benchmarks/bench_eval.py                 # SPD size
     python benchmarks/bench_eval.py --frames 400    # quicker
@@ -22,7 +23,7 @@ import numpy as np
 
 from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.eval.ground_truth import build_ground_truth
-from letvic.eval.metrics import evaluate_detection, evaluate_tracking
+from letvic.eval.metrics import evaluate, evaluate_detection, evaluate_tracking
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import FramePredictions, read_results, results_from_predictions, write_results
 from letvic.geometry.boxes import Boxes3D
@@ -121,6 +122,8 @@ def main() -> None:
     ap.add_argument("--pred", type=int, default=50, help="predicted boxes per frame (about)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2, help="processes for the devkit's accumulations")
+    ap.add_argument("--separate", action="store_true",
+                    help="also time evaluate_detection and evaluate_tracking one after the other")
     args = ap.parse_args()
 
     t = time.perf_counter()
@@ -144,20 +147,24 @@ def main() -> None:
     print(f"generate {t_gen:.1f} s | build GT {t_gt:.1f} s | results from predictions {t_res:.1f} s | "
           f"write + validated read {t_io:.1f} s ({size_mb:.0f} MB)")
 
+    if args.separate:
+        t = time.perf_counter()
+        det = evaluate_detection(gt, results, SPD_NUSCENES_V1, classes=SPD_NUSCENES_V1.tracking_classes,
+                                 workers=args.workers)
+        t_det = time.perf_counter() - t
+        t = time.perf_counter()
+        trk = evaluate_tracking(gt, results, SPD_NUSCENES_V1, workers=args.workers)
+        t_trk = time.perf_counter() - t
+        print(f"separate calls ({args.workers} workers): detection {t_det:.1f} s + tracking {t_trk:.1f} s "
+              f"= {t_det + t_trk:.1f} s")
     t = time.perf_counter()
-    det = evaluate_detection(gt, results, SPD_NUSCENES_V1, classes=SPD_NUSCENES_V1.tracking_classes,
-                             workers=args.workers)
-    t_det = time.perf_counter() - t
-    print(f"detection: {t_det:.1f} s   mAP {det.mAP:.3f}  " +
-          "  ".join(f"{c} {m.ap:.3f}" for c, m in det.per_class.items()))
-    t = time.perf_counter()
-    trk = evaluate_tracking(gt, results, SPD_NUSCENES_V1, workers=args.workers)
-    t_trk = time.perf_counter() - t
-    print(f"tracking:  {t_trk:.1f} s   AMOTA {trk.mean.amota:.3f}  AMOTP {trk.mean.amotp:.3f}  "
-          f"MOTA {trk.mean.mota:.3f}  IDS {trk.mean.ids:.0f}")
-    total = t_det + t_trk
-    print(f"evaluation total (detection + tracking, {args.workers} workers): {total:.1f} s = {total / 60:.2f} min "
-          f"(target <= 5 min): {'OK' if total <= 300 else 'OVER'}")
+    det, trk = evaluate(gt, results, SPD_NUSCENES_V1, workers=args.workers)
+    total = time.perf_counter() - t
+    print(f"detection: mAP {det.mAP:.3f}  " + "  ".join(f"{c} {m.ap:.3f}" for c, m in det.per_class.items()))
+    print(f"tracking:  AMOTA {trk.mean.amota:.3f}  AMOTP {trk.mean.amotp:.3f}  MOTA {trk.mean.mota:.3f}  "
+          f"IDS {trk.mean.ids:.0f}")
+    print(f"evaluation (detection + tracking, one pool of {args.workers} workers, the CLI's path): "
+          f"{total:.1f} s = {total / 60:.2f} min (target <= 5 min): {'OK' if total <= 300 else 'OVER'}")
 
 
 if __name__ == "__main__":

@@ -41,10 +41,10 @@ def test_categorical_ids_change_no_value(scenes):
                            extra=extra) + scenes.predict(b, noise=0.3, score=0.7, drop={(3, "1"), (4, "1")})
     gt = build_ground_truth(a.frames + b.frames)
     g, p, _ = _filtered_inputs(gt, results_from_predictions(preds, "tracking"), SPD_NUSCENES_V1, "tracking")
-    cfg = devkit.tracking_config(SPD_NUSCENES_V1, SPD_NUSCENES_V1.tracking_classes)
-    state = (*devkit.build_tracks(g, p), cfg)
-    plain, fast = devkit._parallel_map(
-        lambda cls: devkit._tracking_job("car", cls), [TrackingEvaluation, devkit._CategoricalIdEvaluation], 1, state
+    work = devkit.prepare_tracking(g, p, SPD_NUSCENES_V1.tracking_classes, SPD_NUSCENES_V1)
+    plain, fast = (
+        devkit.accumulate_tracking(work.tracks_gt, work.tracks_pred, work.cfg, "car", cls).serialize()
+        for cls in (TrackingEvaluation, devkit._CategoricalIdEvaluation)
     )
     assert set(plain) == set(fast)
     for key in plain:

@@ -168,3 +168,18 @@ def test_parallel_workers_give_the_same_metrics(scenes):
         assert serial.per_class[cls] == parallel.per_class[cls]
     d1, d2 = evaluate_detection(gt, results), evaluate_detection(gt, results, workers=2)
     assert d1.to_json()["per_class"] == d2.to_json()["per_class"]  # (NaN-safe comparison)
+
+
+def test_combined_evaluate_equals_the_separate_calls(scenes):
+    from letvic.eval.metrics import evaluate, evaluate_detection
+
+    scene = _two_cars(scenes)
+    gt = build_ground_truth(scene.frames)
+    results = results_from_predictions(scenes.predict(scene, noise=0.5, drop={(N - 1, "1")}), "tracking")
+    det, trk = evaluate(gt, results, workers=2)
+    sep_det = evaluate_detection(gt, results, classes=("car", "pedestrian", "bicycle"))
+    sep_trk = evaluate_tracking(gt, results)
+    assert det.to_json()["per_class"] == sep_det.to_json()["per_class"]
+    assert trk.to_json()["per_class"] == sep_trk.to_json()["per_class"]
+    det_only, none = evaluate(gt, results.as_detection())
+    assert none is None and set(det_only.per_class) == {"car", "pedestrian", "bicycle", "traffic_cone"}

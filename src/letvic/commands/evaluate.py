@@ -80,9 +80,9 @@ def format_table(detection, tracking) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from letvic.eval.ground_truth import ground_truth_from_spd
-    from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json
+    from letvic.eval.metrics import evaluate, summary_json
     from letvic.eval.protocol import SPD_NUSCENES_V1
-    from letvic.eval.results import ResultKind, read_results
+    from letvic.eval.results import read_results
 
     from letvic.errors import ConfigError
 
@@ -92,9 +92,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     gt = ground_truth_from_spd(args.data, args.split, protocol)
     results = read_results(args.results, kind=args.kind, known_tokens=gt.sample_tokens, protocol=protocol)
-    detection = evaluate_detection(gt, results, protocol, classes=protocol.classes(results.kind.value),
-                                   workers=workers)
-    tracking = evaluate_tracking(gt, results, protocol, workers=workers) if results.kind is ResultKind.TRACKING else None
+    detection, tracking = evaluate(gt, results, protocol, workers=workers)
 
     summary = summary_json(detection, tracking)
     summary.update({

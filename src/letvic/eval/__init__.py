@@ -12,6 +12,7 @@ from letvic.eval.metrics import (
     DetectionMetrics,
     TrackingClassMetrics,
     TrackingMetrics,
+    evaluate,
     evaluate_detection,
     evaluate_tracking,
 )
@@ -30,5 +31,5 @@ __all__ = [
     "SPD_NUSCENES_V1", "EvalProtocol", "FramePredictions", "ResultKind", "Results", "SampleBoxes",
     "read_results", "results_from_predictions", "write_results", "GroundTruth", "GroundTruthFrame",
     "build_ground_truth", "ground_truth_from_spd", "DetectionClassMetrics", "DetectionMetrics",
-    "TrackingClassMetrics", "TrackingMetrics", "evaluate_detection", "evaluate_tracking",
+    "TrackingClassMetrics", "TrackingMetrics", "evaluate", "evaluate_detection", "evaluate_tracking",
 ]

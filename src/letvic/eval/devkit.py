@@ -31,6 +31,7 @@ import contextlib
 import multiprocessing
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import sklearn
@@ -146,9 +147,66 @@ def detection_eval_boxes(
     return eb
 
 
-def _detection_job(job: tuple[str, float]) -> DetectionMetricData:
-    gt_boxes, pred_boxes = _WORKER_STATE
-    return accumulate(gt_boxes, pred_boxes, job[0], center_distance, job[1])
+@dataclass
+class DetectionWork:
+    """Detection inputs in the devkit's containers, ready for the (class, threshold) accumulations."""
+
+    gt_boxes: EvalBoxes
+    pred_boxes: EvalBoxes
+    classes: tuple[str, ...]
+    protocol: EvalProtocol
+    num_gt: dict[str, int]
+    num_pred: dict[str, int]
+
+    def jobs(self) -> list[tuple]:
+        return [("detection", nuscenes_name(c), float(th)) for c in self.classes for th in self.protocol.dist_ths]
+
+    def finish(self, mds: Mapping[tuple, DetectionMetricData]) -> dict[str, DetectionClassMetrics]:
+        """AP per threshold (``calc_ap``) and TP errors at the TP threshold (``calc_tp``), per class."""
+        p = self.protocol
+        out: dict[str, DetectionClassMetrics] = {}
+        for cls in self.classes:
+            nu = nuscenes_name(cls)
+            aps = {float(th): float(calc_ap(mds[("detection", nu, float(th))], p.min_recall, p.min_precision))
+                   for th in p.dist_ths}
+            md_tp = mds[("detection", nu, float(p.dist_th_tp))]
+            not_applicable = p.tp_metrics_not_applicable.get(cls, ())
+            tp = {m: (float("nan") if m in not_applicable else float(calc_tp(md_tp, p.min_recall, m)))
+                  for m in TP_METRICS}
+            out[cls] = DetectionClassMetrics(
+                name=cls, ap_by_threshold=aps,
+                ate=tp["trans_err"], ase=tp["scale_err"], aoe=tp["orient_err"], ave=tp["vel_err"],
+                num_gt=self.num_gt[cls], num_pred=self.num_pred[cls],
+            )
+        return out
+
+
+def prepare_detection(
+    gt: Sequence[SampleBoxes],
+    predictions: Mapping[str, SampleBoxes],
+    ego: Mapping[str, np.ndarray],
+    classes: Sequence[str],
+    protocol: EvalProtocol,
+) -> DetectionWork:
+    """Devkit ``EvalBoxes`` of GT and predictions (every GT sample present, missing = no boxes).
+
+    Args:
+        gt: range-filtered GT of every evaluated sample (world frame).
+        predictions: range-filtered predictions by sample token.
+        ego: sample token -> (3,) ego origin in the world.
+        classes: our class names to score.
+        protocol: thresholds and TP rules.
+    """
+    tokens = [s.sample_token for s in gt]
+    pred_list = [predictions.get(t) or SampleBoxes.empty(t) for t in tokens]
+    return DetectionWork(
+        gt_boxes=detection_eval_boxes(gt, ego, is_gt=True),
+        pred_boxes=detection_eval_boxes(pred_list, ego, is_gt=False),
+        classes=tuple(classes),
+        protocol=protocol,
+        num_gt={c: int(sum(int(np.sum(s.class_name == c)) for s in gt)) for c in classes},
+        num_pred={c: int(sum(int(np.sum(s.class_name == c)) for s in pred_list)) for c in classes},
+    )
 
 
 def run_detection(
@@ -159,45 +217,9 @@ def run_detection(
     protocol: EvalProtocol,
     workers: int = 1,
 ) -> dict[str, DetectionClassMetrics]:
-    """Devkit detection metrics per class.
-
-    Args:
-        gt: range-filtered GT of every evaluated sample (world frame).
-        predictions: range-filtered predictions by sample token (a missing token = no boxes).
-        ego: sample token -> (3,) ego origin in the world.
-        classes: our class names to score.
-        protocol: thresholds and TP rules.
-        workers: processes for the (class, threshold) accumulations (1 = in this process).
-    """
-    tokens = [s.sample_token for s in gt]
-    gt_boxes = detection_eval_boxes(gt, ego, is_gt=True)
-    pred_list = [predictions.get(t) or SampleBoxes.empty(t) for t in tokens]
-    pred_boxes = detection_eval_boxes(pred_list, ego, is_gt=False)
-    jobs = [(nuscenes_name(cls), float(th)) for cls in classes for th in protocol.dist_ths]
-    mds = dict(zip(jobs, _parallel_map(_detection_job, jobs, workers, (gt_boxes, pred_boxes))))
-    out: dict[str, DetectionClassMetrics] = {}
-    for cls in classes:
-        nu = nuscenes_name(cls)
-        aps: dict[float, float] = {}
-        md_tp = None
-        for th in protocol.dist_ths:
-            md = mds[(nu, float(th))]
-            aps[float(th)] = float(calc_ap(md, protocol.min_recall, protocol.min_precision))
-            if th == protocol.dist_th_tp:
-                md_tp = md
-        not_applicable = protocol.tp_metrics_not_applicable.get(cls, ())
-        tp = {
-            m: (float("nan") if m in not_applicable else float(calc_tp(md_tp, protocol.min_recall, m)))
-            for m in TP_METRICS
-        }
-        out[cls] = DetectionClassMetrics(
-            name=cls,
-            ap_by_threshold=aps,
-            ate=tp["trans_err"], ase=tp["scale_err"], aoe=tp["orient_err"], ave=tp["vel_err"],
-            num_gt=int(sum(int(np.sum(s.class_name == cls)) for s in gt)),
-            num_pred=int(sum(int(np.sum(s.class_name == cls)) for s in pred_list)),
-        )
-    return out
+    """Devkit detection metrics per class (see :func:`prepare_detection` for the arguments);
+    ``workers`` processes share the (class, threshold) accumulations."""
+    return run(prepare_detection(gt, predictions, ego, classes, protocol), None, workers)[0]
 
 
 def tracking_config(protocol: EvalProtocol, classes: Sequence[str]) -> TrackingConfig:
@@ -300,15 +322,81 @@ class _CategoricalIdEvaluation(TrackingEvaluation):
         return events, scores
 
 
-def _tracking_job(nu_name: str, evaluation_cls: type = _CategoricalIdEvaluation) -> dict:
-    """``TrackingEvaluation.accumulate`` of one class (serialized: it crosses process boundaries)."""
-    tracks_gt, tracks_pred, cfg = _WORKER_STATE
+def accumulate_tracking(tracks_gt, tracks_pred, cfg: TrackingConfig, nu_name: str,
+                        evaluation_cls: type = _CategoricalIdEvaluation) -> TrackingMetricData:
+    """``TrackingEvaluation.accumulate`` of one class, with sklearn's input validation off."""
     ev = evaluation_cls(
         tracks_gt, tracks_pred, nu_name, cfg.dist_fcn_callable, cfg.dist_th_tp, cfg.min_recall,
         num_thresholds=TrackingMetricData.nelem, metric_worst=cfg.metric_worst, verbose=False,
     )
     with _lean_sklearn():
-        return ev.accumulate().serialize()
+        return ev.accumulate()
+
+
+@dataclass
+class TrackingWork:
+    """Tracking inputs as the devkit's tracks, ready for the per-class accumulations.
+
+    Building it (:func:`prepare_tracking`) sets the devkit's module globals through ``cfg``.
+    """
+
+    tracks_gt: dict
+    tracks_pred: dict
+    cfg: TrackingConfig
+    classes: tuple[str, ...]
+    num_gt: dict[str, int]
+
+    def jobs(self) -> list[tuple]:
+        """One job per class, biggest first (so that parallel workers finish together)."""
+        order = sorted(self.classes, key=lambda c: -self.num_gt[c])
+        return [("tracking", nuscenes_name(c)) for c in order]
+
+    def finish(self, mds: Mapping[tuple, TrackingMetricData]) -> tuple[dict[str, TrackingClassMetrics], TrackingClassMetrics]:
+        """The aggregation of ``TrackingEval.evaluate`` into the devkit's ``TrackingMetrics``: CLEAR
+        metrics at the threshold of best MOTA; AMOTA / AMOTP over the recall thresholds, the worst
+        value for unreached ones."""
+        cfg = self.cfg
+        metrics = NuTrackingMetrics(cfg)
+        for cls in self.classes:
+            nu = nuscenes_name(cls)
+            md = mds[("tracking", nu)]
+            best = None if np.all(np.isnan(md.mota)) else int(np.nanargmax(md.mota))
+            if best is not None:
+                for metric_name in MOT_METRIC_MAP.values():
+                    if metric_name == "":
+                        continue
+                    metrics.add_label_metric(metric_name, nu, md.get_metric(metric_name)[best])
+            for metric_name, source in AVG_METRIC_MAP.items():
+                values = np.array(md.get_metric(source), dtype=float)
+                if np.all(np.isnan(values)):
+                    value = np.nan
+                else:
+                    values[np.isnan(values)] = cfg.metric_worst[metric_name]
+                    value = float(np.nanmean(values))
+                metrics.add_label_metric(metric_name, nu, value)
+        per_class = {cls: _class_metrics(metrics, nuscenes_name(cls)) for cls in self.classes}
+        return per_class, _class_metrics(metrics, "all")
+
+
+def prepare_tracking(
+    gt: Sequence[GroundTruthFrame],
+    predictions: Mapping[str, SampleBoxes],
+    classes: Sequence[str],
+    protocol: EvalProtocol,
+) -> TrackingWork:
+    """A fresh ``TrackingConfig`` (it sets the devkit globals before any ``TrackingBox``), then the
+    loader's tracks (:func:`build_tracks`).
+
+    Args:
+        gt: range-filtered GT frames of every evaluated sample.
+        predictions: range-filtered tracking predictions by sample token (missing = no boxes).
+        classes: our tracking class names.
+        protocol: thresholds and worst values.
+    """
+    cfg = tracking_config(protocol, classes)
+    tracks_gt, tracks_pred = build_tracks(gt, predictions)
+    num_gt = {c: sum(int(np.sum(f.class_name == c)) for f in gt) for c in classes}
+    return TrackingWork(tracks_gt, tracks_pred, cfg, tuple(classes), num_gt)
 
 
 def run_tracking(
@@ -318,46 +406,33 @@ def run_tracking(
     protocol: EvalProtocol,
     workers: int = 1,
 ) -> tuple[dict[str, TrackingClassMetrics], TrackingClassMetrics]:
-    """Devkit tracking metrics per class and over classes.
+    """Devkit tracking metrics per class and over classes (counts summed, the others averaged
+    ignoring NaN: the devkit's ``TrackingMetrics.compute_metric(name, "all")``); see
+    :func:`prepare_tracking` for the arguments. ``workers`` processes share the classes."""
+    return run(None, prepare_tracking(gt, predictions, classes, protocol), workers)[1]
 
-    Args:
-        gt: range-filtered GT frames of every evaluated sample.
-        predictions: range-filtered tracking predictions by sample token (missing = no boxes).
-        classes: our tracking class names.
-        protocol: thresholds and worst values.
-        workers: processes for the per-class accumulations (1 = in this process).
+
+def _job(job: tuple):
+    detection, tracking = _WORKER_STATE
+    if job[0] == "detection":
+        return accumulate(detection.gt_boxes, detection.pred_boxes, job[1], center_distance, job[2])
+    md = accumulate_tracking(tracking.tracks_gt, tracking.tracks_pred, tracking.cfg, job[1])
+    return md.serialize()  # crosses process boundaries as plain lists
+
+
+def run(detection: DetectionWork | None, tracking: TrackingWork | None, workers: int = 1):
+    """All accumulations of a detection and / or a tracking evaluation in one pool of ``workers``
+    processes (tracking classes first, biggest first; the detection jobs fill the gaps).
 
     Returns:
-        (per-class metrics, metrics over classes: counts summed, the others averaged ignoring NaN,
-        the devkit's ``TrackingMetrics.compute_metric(name, "all")``).
+        (detection per-class metrics or None, (tracking per-class, over-classes metrics) or None).
     """
-    cfg = tracking_config(protocol, classes)  # sets the devkit globals before any TrackingBox
-    tracks_gt, tracks_pred = build_tracks(gt, predictions)
-    metrics = NuTrackingMetrics(cfg)
-    # biggest classes first, so that parallel workers finish together
-    counts = {c: sum(int(np.sum(f.class_name == c)) for f in gt) for c in classes}
-    order = sorted(classes, key=lambda c: -counts[c])
-    serialized = _parallel_map(_tracking_job, [nuscenes_name(c) for c in order], workers,
-                               (tracks_gt, tracks_pred, cfg))
-    mds = {c: TrackingMetricData.deserialize(d) for c, d in zip(order, serialized)}
-    for cls in classes:
-        nu = nuscenes_name(cls)
-        md = mds[cls]
-        # Aggregation of TrackingEval.evaluate: CLEAR metrics at the threshold of best MOTA.
-        best = None if np.all(np.isnan(md.mota)) else int(np.nanargmax(md.mota))
-        if best is not None:
-            for metric_name in MOT_METRIC_MAP.values():
-                if metric_name == "":
-                    continue
-                metrics.add_label_metric(metric_name, nu, md.get_metric(metric_name)[best])
-        for metric_name, source in AVG_METRIC_MAP.items():
-            values = np.array(md.get_metric(source), dtype=float)
-            if np.all(np.isnan(values)):
-                value = np.nan
-            else:
-                values[np.isnan(values)] = cfg.metric_worst[metric_name]
-                value = float(np.nanmean(values))
-            metrics.add_label_metric(metric_name, nu, value)
-    per_class = {cls: _class_metrics(metrics, nuscenes_name(cls)) for cls in classes}
-    mean = _class_metrics(metrics, "all")
-    return per_class, mean
+    jobs = (tracking.jobs() if tracking else []) + (detection.jobs() if detection else [])
+    outputs = dict(zip(jobs, _parallel_map(_job, jobs, workers, (detection, tracking))))
+    det_out = trk_out = None
+    if detection is not None:
+        det_out = detection.finish({k: v for k, v in outputs.items() if k[0] == "detection"})
+    if tracking is not None:
+        mds = {k: TrackingMetricData.deserialize(v) for k, v in outputs.items() if k[0] == "tracking"}
+        trk_out = tracking.finish(mds)
+    return det_out, trk_out

@@ -273,6 +273,42 @@ def evaluate_tracking(
     return TrackingMetrics(protocol.name, per_class, mean, len(gt_frames), missing, time.perf_counter() - start)
 
 
+def evaluate(
+    gt: GroundTruth,
+    results: Results,
+    protocol: EvalProtocol = SPD_NUSCENES_V1,
+    workers: int = 1,
+) -> tuple[DetectionMetrics, TrackingMetrics | None]:
+    """Everything a results file yields, with one pool of ``workers`` processes for all the devkit's
+    accumulations: detection metrics (over the classes of the file's kind) and, for tracking
+    results, tracking metrics. The same numbers as :func:`evaluate_detection` (with
+    ``classes=protocol.classes(results.kind.value)``) and :func:`evaluate_tracking`; both
+    ``eval_time_s`` are the wall time of this whole call.
+    """
+    from letvic.eval import devkit  # imports nuscenes: only when metrics are computed
+
+    start = time.perf_counter()
+    kind = results.kind
+    classes = protocol.classes(kind.value)
+    det_results = results.as_detection() if kind is ResultKind.TRACKING else results
+    d_gt, d_pred, missing = _filtered_inputs(gt, det_results, protocol, "detection")
+    det_work = devkit.prepare_detection(
+        [f.as_sample_boxes() for f in d_gt], d_pred, {f.sample_token: f.ego_translation for f in d_gt},
+        classes, protocol,
+    )
+    trk_work = None
+    if kind is ResultKind.TRACKING:
+        t_gt, t_pred, _ = _filtered_inputs(gt, results, protocol, "tracking")
+        trk_work = devkit.prepare_tracking(t_gt, t_pred, protocol.tracking_classes, protocol)
+    det_out, trk_out = devkit.run(det_work, trk_work, workers)
+    elapsed = time.perf_counter() - start
+    detection = DetectionMetrics(protocol.name, det_out, len(d_gt), missing, elapsed)
+    tracking = None
+    if trk_out is not None:
+        tracking = TrackingMetrics(protocol.name, trk_out[0], trk_out[1], len(d_gt), missing, elapsed)
+    return detection, tracking
+
+
 def summary_json(detection: DetectionMetrics | None, tracking: TrackingMetrics | None) -> dict:
     """The CLI's one-object summary: ``mAP``, ``AMOTA``, ``AMOTP``, ``MOTA``, ``IDS``, ``per_class``
     (tracking values are null for detection results), plus both full metric blocks."""
