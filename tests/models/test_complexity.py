@@ -1,5 +1,6 @@
 import json
 
+import pytest
 import torch
 import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
@@ -8,6 +9,15 @@ from letvic.cli import main
 from letvic.models.complexity import _grid_sampler_macs, count_macs, count_parameters, synthetic_frame
 from letvic.models.config import paper, tiny
 from letvic.models.letvic import LETVIC
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Many small ops: one thread is much faster than two on a shared 2-core machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def test_parameter_table_sums_to_total():

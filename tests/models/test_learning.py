@@ -16,9 +16,9 @@ from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
 
 DT = 0.1
-ITERATIONS = 400
+ITERATIONS = 600
 # world-frame objects: centre x, y, velocity vx, vy (cars 4.5 x 1.9 x 1.6 m, heading along the velocity)
-OBJECTS = [(10.0, 5.0, 3.0, 0.0), (-15.0, -8.0, 0.0, 2.0), (22.0, -14.0, -2.0, 1.0), (-6.0, 16.0, 1.5, -1.5)]
+OBJECTS = [(10.0, 5.0, 3.0, 0.0), (-15.0, -8.0, 0.0, 2.0), (22.0, -14.0, -2.0, 1.0), (-6.0, 16.0, 1.5, -0.6)]
 SIZE = (4.5, 1.9, 1.6)
 CZ = -1.0
 

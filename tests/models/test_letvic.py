@@ -17,6 +17,15 @@ from letvic.models.lifecycle import Lifecycle
 from letvic.models.track_state import TrackState
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Many small ops: one thread is much faster than two on a shared 2-core machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def _gt(n=2) -> ObjectLabels:
     centre = np.array([[10.0, 3.0, -1.0], [-12.0, -6.0, -1.0], [25.0, 20.0, -1.0]])[:n]
     return ObjectLabels(Boxes3D(centre, np.tile([4.5, 1.9, 1.6], (n, 1)), np.zeros(n), np.zeros((n, 2))),
