@@ -214,7 +214,7 @@ def small() -> ModelConfig:
         vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
         infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
         trunk=TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=1),
-        encoder=BEVEncoderConfig(bev_shape=(64, 64), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
+        encoder=BEVEncoderConfig(bev_shape=(40, 40), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
                                  tsa_points=4, cross_points=4, height_anchors=2),
         decoder=DecoderConfig(num_queries=150, num_layers=3, num_heads=4, ffn_dims=128),
     )
