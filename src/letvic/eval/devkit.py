@@ -23,6 +23,11 @@ Devkit quirks handled here:
   are given empty lists).
 
 Range filtering is not done here (the algorithm layer does not do it): callers pass filtered boxes.
+
+Speed, without changing a value (each tested against the plain path): the accumulations run in a
+pool of forked workers (:func:`run`); sklearn's per-call validation is off in the tracking loop
+(:func:`_lean_sklearn`); the GT ids of the devkit's event table are categorical
+(:class:`_CategoricalIdEvaluation`).
 """
 
 from __future__ import annotations
