@@ -108,3 +108,11 @@ def test_ddp_two_processes_train_the_same_weights(tmp_path):
     flat0 = torch.cat([p.detach().flatten() for p in init.parameters()])
     assert not torch.equal(flat0, torch.from_numpy(got[0][0]))  # they did train
     assert (tmp_path / "ddp" / "final.safetensors").is_file()
+
+
+def test_time_budget_shortens_the_horizon(tmp_path):
+    result = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=50", "time_budget_s=0.001", "budget_probe_steps=2"]),
+                   progress=False)
+    assert result.steps == 3  # fitted horizon = max(step + 1, budget / seconds per step)
+    budget = [r for r in read_log(tmp_path / "b" / "log.jsonl") if r["kind"] == "budget"]
+    assert budget and budget[0]["total_steps"] == 3

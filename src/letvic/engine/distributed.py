@@ -90,3 +90,12 @@ def all_reduce_sum(value: torch.Tensor) -> torch.Tensor:
     out = value.detach().clone()
     dist.all_reduce(out, op=dist.ReduceOp.SUM)
     return out
+
+
+def broadcast_int(value: int) -> int:
+    """Rank 0's ``value`` on every process (identity when single-process)."""
+    if world_size() == 1:
+        return value
+    t = torch.tensor([value], dtype=torch.long)
+    dist.broadcast(t, src=0)
+    return int(t.item())

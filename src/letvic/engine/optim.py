@@ -8,7 +8,7 @@ of 500 iterations.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import torch
@@ -55,6 +55,12 @@ def lr_factor(iteration: int, total_iters: int, cfg: OptimConfig) -> float:
     return cfg.min_lr_ratio + (1.0 - cfg.min_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def build_scheduler(optimizer: torch.optim.Optimizer, total_iters: int, cfg: OptimConfig) -> torch.optim.lr_scheduler.LambdaLR:
-    """Per-iteration scheduler (call ``step()`` after each optimiser step)."""
-    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda it: lr_factor(it, total_iters, cfg))
+def build_scheduler(optimizer: torch.optim.Optimizer, total_iters: int | Callable[[], int],
+                    cfg: OptimConfig) -> torch.optim.lr_scheduler.LambdaLR:
+    """Per-iteration scheduler (call ``step()`` after each optimiser step).
+
+    ``total_iters`` may be a callable read at every step, so that a run fitted to a time budget can
+    shorten its horizon once it has measured its throughput.
+    """
+    horizon = total_iters if callable(total_iters) else (lambda: total_iters)
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda it: lr_factor(it, horizon(), cfg))

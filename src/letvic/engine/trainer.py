@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 from letvic.data.spd_reader import SPDDataset
 from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
-from letvic.engine.distributed import DistInfo, all_reduce_mean, init_distributed
+from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler
 from letvic.engine.run_log import RunLog
 from letvic.errors import ConfigError, LetvicError
@@ -53,6 +53,11 @@ class TrainConfig:
         checkpoint_every: write ``last`` every this many steps.
         log_every: write a train log record every this many steps.
         num_workers: DataLoader worker processes.
+        time_budget_s: fit the run into this wall time (0: no limit): after ``budget_probe_steps`` steps
+            the measured throughput shortens the schedule's horizon so that the cosine completes in time.
+        budget_probe_steps: steps timed before the horizon is fitted to the budget.
+        threads: torch intra-op threads per process (0: torch's default). On a shared CPU, 1 thread
+            per process avoids the heavy slow-down of oversubscribed OpenMP threads.
         seed: seeds model init, dropout / query-interaction randomness and the clip draws.
         bf16: bfloat16 autocast for the forward.
         device: "auto", "cpu", "cuda", "cuda:1".
@@ -71,6 +76,9 @@ class TrainConfig:
     checkpoint_every: int = 200
     log_every: int = 10
     num_workers: int = 2
+    time_budget_s: float = 0.0
+    budget_probe_steps: int = 30
+    threads: int = 0
     seed: int = 0
     bf16: bool = False
     device: str = "auto"
@@ -176,6 +184,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         if not saved.is_file():
             raise ConfigError(f"--resume: {saved} not found (nothing to resume in {out})")
         cfg = from_dict(TrainConfig, json.loads(saved.read_text()))
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
     forward = ClipForward(model)
@@ -192,7 +202,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     per_epoch = len(sampler)
     total = cfg.max_iters if cfg.max_iters > 0 else cfg.epochs * per_epoch
     optimizer = build_optimizer(model.named_parameters(), cfg.optim)
-    scheduler = build_scheduler(optimizer, total, cfg.optim)
+    scheduler = build_scheduler(optimizer, lambda: total, cfg.optim)
 
     step, epoch, pos, losses = 0, 0, 0, []
     if resume:
@@ -203,6 +213,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         scheduler.load_state_dict(st["scheduler"])
         _set_rng_state(st["rng"])
         step, epoch, pos, losses = st["step"], st["epoch"], st["position"], list(st["losses"])
+        total = st["total"]
     log = RunLog(out, enabled=info.is_main)
     if info.is_main:
         (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))
@@ -215,7 +226,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             if name == "last":
                 save_training_state(out / "last.state.pt", {
                     "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": _rng_state(),
-                    "step": step, "epoch": epoch, "position": pos, "losses": losses})
+                    "step": step, "epoch": epoch, "position": pos, "losses": losses, "total": total})
         return path
 
     start_time, done_this_call, val_metrics = time.perf_counter(), 0, None
@@ -241,6 +252,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             optimizer.step()
             scheduler.step()
             step, pos, done_this_call = step + 1, pos + 1, done_this_call + 1
+            if cfg.time_budget_s > 0 and done_this_call == cfg.budget_probe_steps and not resume:
+                seconds_per_step = (time.perf_counter() - start_time) / done_this_call
+                fitted = broadcast_int(int(cfg.time_budget_s / seconds_per_step))  # one horizon for all ranks
+                if fitted < total:
+                    total = max(step + 1, fitted)
+                    bar.total = total
+                    log.log(step, "budget", {"total_steps": total, "seconds_per_step": seconds_per_step})
             value = float(all_reduce_mean(loss.detach()))
             losses.append(value)
             bar.update(1)
