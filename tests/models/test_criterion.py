@@ -122,3 +122,14 @@ def test_focal_loss_matches_definition():
     cost = focal_match_cost(torch.tensor([[5.0, -5.0]]), torch.tensor([0, 1]), 2.0, 0.25)
     assert cost[0, 0] < 0 < cost[0, 1]
     assert math.isfinite(float(cost.sum()))
+
+
+def test_objects_without_track_id_are_never_inherited():
+    m = ClipMatcher(LossConfig(), K)
+    gt = _gt([[10, 0, 0], [-10, 5, 0]], ["", ""])
+    a1 = m.assign(_cands([[10, 0, 0], [-10, 5, 0]], [False, False], [-1, -1]), gt)
+    assert a1.ids[0] != a1.ids[1] and (a1.ids >= 0).all()
+    # next frame: the tracks' identities are not found again, so new queries take both objects
+    a2 = m.assign(_cands([[10, 0, 0], [-10, 5, 0], [10, 0, 0], [-10, 5, 0]], [True, True, False, False],
+                         a1.ids.tolist() + [-1, -1]), gt)
+    assert a2.ids[:2].tolist() == [-1, -1] and (a2.ids[2:] >= 0).all()

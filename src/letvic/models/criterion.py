@@ -102,22 +102,29 @@ class ClipMatcher:
         self.num_classes = num_classes
         self.frames: list[FrameLoss] = []
         self._identity: dict[str, int] = {}
+        self._anonymous = 0
 
     def start_clip(self) -> None:
         """Forget the identities and losses of the previous clip."""
         self.frames = []
         self._identity = {}
+        self._anonymous = 0
 
     def identity_of(self, track_id: str) -> int:
-        """Stable integer identity of a GT track-id string within the clip."""
+        """Stable integer identity of a GT track-id string within the clip; an empty id ("" = unknown)
+        gets a fresh identity every time (such an object can never be inherited by a track)."""
+        if track_id == "":
+            self._anonymous += 1
+            return self._identity.setdefault(f"\0anonymous{self._anonymous}", len(self._identity))
         return self._identity.setdefault(track_id, len(self._identity))
 
-    def match(self, candidates: QueryCandidates, gt: GroundTruth) -> Tensor:
-        """(N,) long index of each query's GT object (-1: background)."""
+    def match(self, candidates: QueryCandidates, gt: GroundTruth, gt_ids: list[int] | None = None) -> Tensor:
+        """(N,) long index of each query's GT object (-1: background); ``gt_ids`` = identities of the GT."""
         n = len(candidates)
         device = candidates.ids.device
         target = torch.full((n,), -1, dtype=torch.long, device=device)
-        gt_ids = [self.identity_of(t) for t in gt.track_ids]
+        if gt_ids is None:
+            gt_ids = [self.identity_of(t) for t in gt.track_ids]
         where = {ident: g for g, ident in enumerate(gt_ids)}
         held = set()
         track_idx = candidates.is_track.nonzero().flatten().tolist()
@@ -170,15 +177,14 @@ class ClipMatcher:
         """Assign identities for one frame and record its loss (see the module docstring)."""
         if gt is None:
             raise ValueError("ClipMatcher needs the frame's ground truth (prepare inputs with with_gt=True)")
-        target = self.match(candidates, gt)
+        gt_ids = [self.identity_of(t) for t in gt.track_ids]
+        target = self.match(candidates, gt, gt_ids)
         self.frames.append(self.frame_loss(candidates, gt, target))
         matched = target >= 0
         ids = torch.full_like(target, -1)
         iou = torch.zeros(len(candidates), device=target.device)
         if bool(matched.any()):
-            gt_ids = torch.as_tensor([self.identity_of(t) for t in gt.track_ids], dtype=torch.long,
-                                     device=target.device)
-            ids[matched] = gt_ids[target[matched]]
+            ids[matched] = torch.as_tensor(gt_ids, dtype=torch.long, device=target.device)[target[matched]]
             iou[matched] = bev_iou(candidates.boxes[matched].detach().float(), gt.boxes[target[matched]])
         return IdentityAssignment(ids=ids, keep=matched, miss_counts=torch.zeros_like(candidates.miss_counts),
                                   report=matched, next_id=candidates.next_id, iou=iou)
