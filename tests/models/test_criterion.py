@@ -4,7 +4,7 @@ import torch
 
 from letvic.models.box_coder import encode
 from letvic.models.config import LossConfig
-from letvic.models.criterion import ClipMatcher, focal_match_cost, sigmoid_focal_loss
+from letvic.models.criterion import ClipMatcher, focal_match_cost, sigmoid_focal_loss, sum_frame_losses
 from letvic.models.inputs import GroundTruth
 from letvic.models.track_state import QueryCandidates
 
@@ -83,6 +83,8 @@ def test_identity_persists_across_frames_of_a_clip_and_resets():
     a2 = m.assign(_cands([[10, 0, 0], [0, 0, 0]], [True, False], [int(a1.ids[0]), -1]), gt)
     assert a2.ids.tolist() == [int(a1.ids[0]), -1]
     assert len(m.clip_loss().frames) == 2
+    assert a1.loss is m.frames[0] and a2.loss is m.frames[1]
+    assert torch.allclose(sum_frame_losses([a1.loss, a2.loss]).total, m.clip_loss().total)
     m.start_clip()
     assert m.frames == []
 

@@ -71,6 +71,7 @@ def _train_clip(model, frames):
     for f in frames:
         out = model.step(f, state, matcher)
         _check(out, model, len(state))
+        assert out.assignment.loss is not None and out.assignment.iou is not None
         state = out.state
         outs.append(out)
     return matcher.clip_loss(), outs
@@ -133,6 +134,7 @@ def test_inference_carries_tracks_ids_and_previous_bev(model):
         s0 = model.initial_state()
         o1 = model.step(_frame(0.0), s0, lc)
         _check(o1, model, 0)
+        assert o1.assignment.loss is None
         q = model.cfg.decoder.num_queries
         assert len(o1.state) == q and o1.state.ids.tolist() == list(range(q)) and o1.state.next_id == q
         o2 = model.step(_frame(0.1, seed=1), o1.state, lc)

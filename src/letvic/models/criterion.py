@@ -12,8 +12,9 @@ Per frame:
    (x ``box_weight``, ``code_weights``), each normalised by the number of GT boxes of the frame
    (averaged over processes with ``torch.distributed`` when it is initialised, min 1).
 
-Losses are summed over layers and over the frames of a clip; :meth:`ClipMatcher.clip_loss` returns
-the total. The model does not own this object: the training loop creates it and passes it to
+Losses are summed over layers and over the frames of a clip. Each frame's loss is returned with the
+assignment (``StepOutput.assignment.loss``); :meth:`ClipMatcher.clip_loss` (or
+:func:`sum_frame_losses`) gives the clip total. The model does not own this object: the training loop creates it and passes it to
 :meth:`letvic.models.letvic.LETVIC.step` as the identity assigner.
 """
 
@@ -179,7 +180,8 @@ class ClipMatcher:
             raise ValueError("ClipMatcher needs the frame's ground truth (prepare inputs with with_gt=True)")
         gt_ids = [self.identity_of(t) for t in gt.track_ids]
         target = self.match(candidates, gt, gt_ids)
-        self.frames.append(self.frame_loss(candidates, gt, target))
+        loss = self.frame_loss(candidates, gt, target)
+        self.frames.append(loss)
         matched = target >= 0
         ids = torch.full_like(target, -1)
         iou = torch.zeros(len(candidates), device=target.device)
@@ -187,12 +189,20 @@ class ClipMatcher:
             ids[matched] = torch.as_tensor(gt_ids, dtype=torch.long, device=target.device)[target[matched]]
             iou[matched] = bev_iou(candidates.boxes[matched].detach().float(), gt.boxes[target[matched]])
         return IdentityAssignment(ids=ids, keep=matched, miss_counts=torch.zeros_like(candidates.miss_counts),
-                                  report=matched, next_id=candidates.next_id, iou=iou)
+                                  report=matched, next_id=candidates.next_id, iou=iou, loss=loss)
 
     def clip_loss(self) -> ClipLoss:
-        """Sum of the recorded frame losses (raises if no frame was assigned)."""
+        """Sum of the frame losses assigned since :meth:`start_clip` (each step's output also carries its
+        own, ``StepOutput.assignment.loss``; :func:`sum_frame_losses` adds any list of them)."""
         if not self.frames:
             raise ValueError("ClipMatcher.clip_loss: no frame was assigned since start_clip()")
-        cls = torch.stack([f.cls for f in self.frames]).sum(0)
-        box = torch.stack([f.box for f in self.frames]).sum(0)
-        return ClipLoss(total=cls.sum() + box.sum(), cls=cls, box=box, frames=list(self.frames))
+        return sum_frame_losses(self.frames)
+
+
+def sum_frame_losses(frames: list[FrameLoss]) -> ClipLoss:
+    """Sum frame losses over a clip: (L,) per-layer sums and the scalar total."""
+    if not frames:
+        raise ValueError("sum_frame_losses: no frame losses")
+    cls = torch.stack([f.cls for f in frames]).sum(0)
+    box = torch.stack([f.box for f in frames]).sum(0)
+    return ClipLoss(total=cls.sum() + box.sum(), cls=cls, box=box, frames=list(frames))

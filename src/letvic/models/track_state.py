@@ -10,12 +10,16 @@ expect one ((1, T, C)); per-track scalars are flat (T,).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from letvic.models.box_coder import BOX_SIZE
+
+if TYPE_CHECKING:
+    from letvic.models.criterion import FrameLoss
 
 
 @dataclass
@@ -155,6 +159,8 @@ class IdentityAssignment:
         report: (N,) bool, reported as a tracked object of this frame.
         next_id: the next fresh track id after this frame.
         iou: (N,) BEV IoU of each query's box with its assigned object (0 where none), training only.
+        loss: the frame's loss (:class:`letvic.models.criterion.FrameLoss`) when the assigner is the
+            training criterion, else None.
     """
 
     ids: Tensor
@@ -163,3 +169,4 @@ class IdentityAssignment:
     report: Tensor
     next_id: int
     iou: Tensor | None = None
+    loss: FrameLoss | None = None
