@@ -93,10 +93,11 @@ class DeformableCrossAttention(nn.Module):
         v = self.value_proj(value).view(b, h * w, m, c // m)
         offsets = self.sampling_offsets(query).view(b, n, m, 1, p, 2)
         weights = self.attention_weights(query).view(b, n, m, p).softmax(-1).view(b, n, m, 1, p)
-        norm = query.new_tensor([w, h])
-        loc = reference_xy[:, :, None, None, None, :] + offsets / norm
+        norm = torch.tensor([w, h], dtype=torch.float32, device=query.device)
+        # float32 locations even under autocast: bfloat16 cannot hold sub-cell positions
+        loc = reference_xy.float()[:, :, None, None, None, :] + offsets.float() / norm
         shapes = torch.tensor([[h, w]], dtype=torch.long, device=query.device)
-        out = ms_deform_attn(v, shapes, loc.to(v.dtype), weights.to(v.dtype))
+        out = ms_deform_attn(v, shapes, loc, weights.float())
         return self.dropout(self.output_proj(out))
 
 
