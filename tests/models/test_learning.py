@@ -138,3 +138,28 @@ def _overfit_and_track():
     assert recall >= 0.8
     for obj, seen in ids.items():
         assert len(set(seen)) == 1, f"object {obj} changed track id: {seen}"
+
+
+def test_tiny_loss_falls_within_a_few_steps():
+    """Fast guard of the training path (the slow test above is the real overfit check)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        torch.manual_seed(0)
+        frames = build_clip()
+        model = LETVIC(tiny())
+        opt = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=0.0)
+        matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
+        losses = []
+        for _ in range(12):
+            matcher.start_clip()
+            run_clip(model, frames, matcher)
+            loss = matcher.clip_loss().total
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+    finally:
+        torch.set_num_threads(threads)
+    assert np.isfinite(losses).all()
+    assert np.mean(losses[-3:]) < 0.8 * np.mean(losses[:3]), losses
