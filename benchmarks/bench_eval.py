@@ -15,12 +15,15 @@ separate calls). Target: <= 5 minutes on 2 cores.
 from __future__ import annotations
 
 import argparse
+import heapq
+import os
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from letvic.eval import devkit
 from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.eval.ground_truth import build_ground_truth
 from letvic.eval.metrics import evaluate, evaluate_detection, evaluate_tracking
@@ -114,6 +117,28 @@ def generate(frames: int, sequences: int, gt_per_frame: int, pred_per_frame: int
     return coop, preds
 
 
+JOB_LOG = Path(tempfile.gettempdir()) / f"bench_eval_jobs_{os.getpid()}.tsv"
+_run_job = devkit._job
+
+
+def timed_job(job: tuple):
+    """The adapter's job, with its CPU time logged (workers are forked: a file collects them)."""
+    t = time.process_time()
+    out = _run_job(job)
+    with open(JOB_LOG, "a") as f:
+        f.write(f"{'/'.join(map(str, job))}\t{time.process_time() - t:.3f}\n")
+    return out
+
+
+def two_core_estimate(job_cpu: list[tuple[str, float]], workers: int) -> float:
+    """Wall time of the jobs on ``workers`` otherwise idle cores, longest job first (as the adapter
+    submits them: the tracking classes, biggest first, then the short detection jobs)."""
+    free = [0.0] * workers
+    for _, cpu in sorted(job_cpu, key=lambda j: -j[1]):
+        heapq.heapreplace(free, free[0] + cpu)
+    return max(free)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3316)
@@ -157,9 +182,20 @@ def main() -> None:
         t_trk = time.perf_counter() - t
         print(f"separate calls ({args.workers} workers): detection {t_det:.1f} s + tracking {t_trk:.1f} s "
               f"= {t_det + t_trk:.1f} s")
-    t = time.perf_counter()
+    devkit._job = timed_job  # looked up by devkit.run at call time
+    JOB_LOG.unlink(missing_ok=True)
+    t, cpu0 = time.perf_counter(), os.times()
     det, trk = evaluate(gt, results, SPD_NUSCENES_V1, workers=args.workers)
-    total = time.perf_counter() - t
+    total, cpu1 = time.perf_counter() - t, os.times()
+    devkit._job = _run_job
+    jobs = [(line.split("\t")[0], float(line.split("\t")[1])) for line in JOB_LOG.read_text().splitlines()]
+    JOB_LOG.unlink(missing_ok=True)
+    job_cpu = sum(c for _, c in jobs)
+    parent_cpu = (cpu1.user - cpu0.user) + (cpu1.system - cpu0.system) - (job_cpu if args.workers <= 1 else 0.0)
+    print("CPU per job: " + ", ".join(f"{name} {c:.1f} s" for name, c in jobs))
+    estimate = parent_cpu + two_core_estimate(jobs, max(1, args.workers))
+    print(f"CPU: {parent_cpu:.1f} s in the parent (boxes, tracks, aggregation) + {job_cpu:.1f} s in the jobs; "
+          f"on {max(1, args.workers)} idle cores that is about {estimate:.1f} s = {estimate / 60:.2f} min")
     print(f"detection: mAP {det.mAP:.3f}  " + "  ".join(f"{c} {m.ap:.3f}" for c, m in det.per_class.items()))
     print(f"tracking:  AMOTA {trk.mean.amota:.3f}  AMOTP {trk.mean.amotp:.3f}  MOTA {trk.mean.mota:.3f}  "
           f"IDS {trk.mean.ids:.0f}")
