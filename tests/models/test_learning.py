@@ -82,7 +82,7 @@ def _recall_and_ids(model, frames):
         outs = run_clip(model, frames, Lifecycle(model.cfg.tracking))
     hits, total, ids_per_obj = 0, 0, {}
     for f, out in zip(frames, outs):
-        rep = out.tracked_objects()
+        rep = out.tracked_objects(model.cfg.classes)
         for g in range(len(f.gt)):
             total += 1
             if len(rep.boxes) == 0:

@@ -141,8 +141,11 @@ def test_inference_carries_tracks_ids_and_previous_bev(model):
         _check(o2, model, q)
         assert o2.query_ids[:q].tolist() == list(range(q))
         assert o2.query_ids[q:].tolist() == list(range(q, 2 * q))
-        rep = o2.tracked_objects()
+        rep = o2.tracked_objects(model.cfg.classes)
         assert len(rep.boxes) == 2 * q and rep.boxes.frame == "vehicle_lidar"
+        assert set(rep.class_names) <= set(model.cfg.classes) and rep.track_ids.dtype == np.int64
+        dets = o2.detections(model.cfg.classes, min_score=0.0, max_boxes=5)
+        assert len(dets) == 5 and np.all(np.diff(dets.scores) <= 0)
         # the previous BEV is used at inference unless disabled (the release's behaviour)
         no_prev = LETVIC(replace(model.cfg, encoder=replace(model.cfg.encoder, use_prev_bev_at_inference=False)))
         no_prev.load_state_dict(model.state_dict())

@@ -11,14 +11,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from letvic.data.spd_reader import SPDDataset
 from letvic.eval.results import FramePredictions
-from letvic.models.box_coder import tensor_to_boxes
-from letvic.models.letvic import LETVIC, StepOutput
+from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
 
 
@@ -44,15 +42,6 @@ class InferenceRun:
         return 1000.0 * self.seconds / max(1, self.frames)
 
 
-def _detections(out: StepOutput, classes: tuple[str, ...], min_score: float, max_boxes: int):
-    scores = out.scores.detach().float()
-    order = torch.argsort(scores, descending=True)[:max_boxes]
-    order = order[scores[order] >= min_score]
-    boxes = tensor_to_boxes(out.boxes[order].detach().float(), "vehicle_lidar")
-    labels = out.labels[order].cpu().numpy()
-    return boxes, np.array([classes[i] for i in labels], dtype=object), scores[order].cpu().numpy()
-
-
 @torch.no_grad()
 def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min_detection_score: float = 0.05,
                   max_detections: int = 300) -> InferenceRun:
@@ -73,13 +62,12 @@ def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min
             state = out.state
             run.frames += 1
             run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
-            objs = out.tracked_objects()
             pose = frame.vehicle.T_world_from_lidar
-            run.tracking.append(FramePredictions(
-                frame.frame_id, objs.boxes, np.array([classes[i] for i in objs.labels], dtype=object), objs.scores,
-                pose, np.array([f"{seq}_{i}" for i in objs.track_ids], dtype=object)))
-            boxes, names, scores = _detections(out, classes, min_detection_score, max_detections)
-            run.detection.append(FramePredictions(frame.frame_id, boxes, names, scores, pose))
+            tracks = out.tracked_objects(classes)
+            run.tracking.append(FramePredictions(frame.frame_id, tracks.boxes, tracks.class_names, tracks.scores, pose,
+                                                 [f"{seq}_{i}" for i in tracks.track_ids]))
+            dets = out.detections(classes, min_detection_score, max_detections)
+            run.detection.append(FramePredictions(frame.frame_id, dets.boxes, dets.class_names, dets.scores, pose))
             bar.update(1)
             bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
     bar.close()

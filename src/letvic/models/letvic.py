@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from letvic.data.objects import Detections, TrackedObjects
 from letvic.data.structures import CooperativeFrame
-from letvic.geometry.boxes import Boxes3D
 from letvic.models.bev_encoder import BEVEncoder, SideFeatures
 from letvic.models.box_coder import decode, tensor_to_boxes
 from letvic.models.config import ModelConfig
@@ -37,21 +37,6 @@ class IdentityAssigner(Protocol):
     """Decides who is who after the decoder: ClipMatcher (training) or Lifecycle (inference)."""
 
     def assign(self, candidates: QueryCandidates, gt: GroundTruth | None) -> IdentityAssignment: ...
-
-
-@dataclass
-class TrackedObjects:
-    """The objects a step reports (numpy, vehicle LiDAR frame).
-
-    Attributes:
-        boxes: the reported boxes ("vehicle_lidar"). track_ids: (R,) int64. scores: (R,) float.
-        labels: (R,) int64 class index.
-    """
-
-    boxes: Boxes3D
-    track_ids: np.ndarray
-    scores: np.ndarray
-    labels: np.ndarray
 
 
 @dataclass
@@ -85,15 +70,27 @@ class StepOutput:
     state: TrackState
     bev: Tensor
 
-    def tracked_objects(self) -> TrackedObjects:
-        """The reported objects with their track ids."""
+    def tracked_objects(self, classes: tuple[str, ...]) -> TrackedObjects:
+        """The reported objects with their track ids (vehicle LiDAR frame); ``classes``: the model's."""
         sel = self.report
         return TrackedObjects(
             boxes=tensor_to_boxes(self.boxes[sel].float(), "vehicle_lidar"),
-            track_ids=self.query_ids[sel].cpu().numpy().astype(np.int64),
+            class_names=_class_names(self.labels[sel], classes),
             scores=self.scores[sel].detach().float().cpu().numpy(),
-            labels=self.labels[sel].cpu().numpy().astype(np.int64),
+            track_ids=self.query_ids[sel].cpu().numpy().astype(np.int64),
         )
+
+    def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None) -> Detections:
+        """Every query's last-layer box as a detection (best ``max_boxes`` scoring >= ``min_score``)."""
+        scores = self.scores.detach().float()
+        order = torch.argsort(scores, descending=True)[:max_boxes]
+        order = order[scores[order] >= min_score]
+        return Detections(tensor_to_boxes(self.boxes[order].float(), "vehicle_lidar"),
+                          _class_names(self.labels[order], classes), scores[order].cpu().numpy())
+
+
+def _class_names(labels: Tensor, classes: tuple[str, ...]) -> np.ndarray:
+    return np.array([classes[i] for i in labels.cpu().tolist()], dtype=object)
 
 
 class LETVIC(nn.Module):

@@ -32,7 +32,7 @@ import numpy as np
 
 from letvic.baselines.ab3dmot.association import AffinityMetric, Matcher, affinity, associate
 from letvic.baselines.ab3dmot.kalman import BoxKalmanFilter, KalmanNoise
-from letvic.baselines.ab3dmot.structures import Detections, TrackedObjects
+from letvic.data.objects import Detections, TrackedObjects
 from letvic.errors import ConfigError
 from letvic.geometry.boxes import Boxes3D
 

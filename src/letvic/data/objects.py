@@ -1,8 +1,9 @@
-"""Per-frame inputs and outputs of the tracker: ``Detections`` and ``TrackedObjects``.
+"""What detectors and trackers output for one frame: ``Detections`` and ``TrackedObjects``.
 
 Both wrap a :class:`letvic.geometry.Boxes3D` (which carries its frame name) plus per-box arrays of
-the same length N. They are produced by any detector (PointPillars, LET-VIC's detector-only mode) and
-consumed by :class:`letvic.baselines.ab3dmot.tracker.AB3DMOT`.
+the same length N. Detections come from any detector (PointPillars, LET-VIC's queries) and feed
+:class:`letvic.baselines.ab3dmot.tracker.AB3DMOT`; tracked objects are what LET-VIC's
+``StepOutput.tracked_objects`` and AB3DMOT report, and what results files are written from.
 """
 
 from __future__ import annotations
