@@ -1,0 +1,58 @@
+#!/usr/bin/env python
+"""Training throughput of ``letvic train`` (clips per second) through the whole engine.
+
+Simulates a small root with the simulator's ``demo`` preset (or uses ``--data``), then trains
+``--steps`` optimiser steps of the chosen preset (3-frame clips, latency drawn from 0-3 frames,
+augmentation on, data loading in a worker process) and prints clips/s measured after a warm-up.
+On a GPU machine: ``python benchmarks/bench_train.py --preset paper --device cuda``.
+
+Usage: python benchmarks/bench_train.py [--preset small] [--steps 20] [--threads 2] [--data ROOT] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from letvic.engine.run_log import read_log
+from letvic.engine.trainer import TrainConfig, train
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", default="small")
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--warmup", type=int, default=3, help="steps excluded from the timing")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(args.data) if args.data else Path(tmp) / "sim"
+        if args.data is None:
+            from letvic.sim.config import preset
+            from letvic.sim.simulate import simulate
+
+            simulate(data, preset("demo").replace(seconds=4.0), progress=False)
+        cfg = TrainConfig.for_preset(args.preset, [
+            f"max_iters={args.steps}", f"threads={args.threads}", "num_workers=1", "val_split=", "log_every=1",
+            "checkpoint_every=100000", f"device={args.device}"])
+        t0 = time.perf_counter()
+        train(data, Path(tmp) / "run", cfg, progress=False)
+        wall = time.perf_counter() - t0
+        recs = [r for r in read_log(Path(tmp) / "run" / "log.jsonl") if r["kind"] == "train"]
+        timed = recs[args.warmup:]
+        rate = (len(timed) - 1) / (timed[-1]["time"] - timed[0]["time"]) if len(timed) > 1 else float("nan")
+        peak = torch.cuda.max_memory_allocated() / 2**30 if args.device.startswith("cuda") else None
+    out = {"preset": args.preset, "device": args.device, "threads": args.threads, "steps": args.steps,
+           "clips_per_s": rate, "s_per_clip": 1 / rate, "wall_s_incl_setup": wall, "cuda_peak_gib": peak}
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
