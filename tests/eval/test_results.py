@@ -175,3 +175,18 @@ def test_writer_refuses_nan_and_missing_track_ids(tmp_path):
     with pytest.raises(ValueError, match="track id"):
         results_from_predictions([no_id], "tracking")
     results_from_predictions([no_id], "detection")  # detections need no ids
+
+
+def test_from_tracker_and_detector_outputs(tmp_path):
+    from letvic.data.objects import Detections, TrackedObjects
+
+    boxes = Boxes3D([[5.0, 1.0, -1.0], [9.0, -2.0, -1.0]], [[4.5, 1.9, 1.6], [0.6, 0.6, 1.7]], [0.1, 0.2],
+                    frame="vehicle_lidar")
+    T = make_transform(rotation_z(0.3), [10.0, 20.0, 1.0])
+    tracked = TrackedObjects(boxes, ["car", "pedestrian"], [0.9, 0.6], [7, 12])
+    pred = FramePredictions.from_tracked("000005", tracked, T)
+    assert list(pred.track_id) == ["7", "12"]
+    back = read_results(write_results(tmp_path / "t.json", results_from_predictions([pred], "tracking")))
+    np.testing.assert_allclose(back.samples["000005"].boxes.center, boxes.transform(T, "world").center, atol=1e-9)
+    det = FramePredictions.from_detections("000005", Detections(boxes, ["car", "pedestrian"], [0.9, 0.6]), T)
+    assert results_from_predictions([det], "detection").num_boxes == 2

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from letvic.data.objects import Detections, TrackedObjects
 from letvic.errors import DataFormatError
 from letvic.eval.protocol import SPD_NUSCENES_V1, EvalProtocol
 from letvic.geometry.boxes import Boxes3D
@@ -150,6 +151,18 @@ class FramePredictions:
         self.T_world_from_lidar = np.asarray(self.T_world_from_lidar, dtype=np.float64)
         if self.T_world_from_lidar.shape != (4, 4):
             raise ValueError(f"frame {self.frame_id}: T_world_from_lidar must be (4, 4)")
+
+    @classmethod
+    def from_tracked(cls, frame_id: str, tracked: TrackedObjects, T_world_from_lidar: np.ndarray) -> FramePredictions:
+        """A tracker's output of one frame (LET-VIC's ``StepOutput.tracked_objects``, AB3DMOT);
+        integer track ids become strings."""
+        return cls(frame_id, tracked.boxes, tracked.class_names, tracked.scores, T_world_from_lidar,
+                   track_id=[str(int(t)) for t in tracked.track_ids])
+
+    @classmethod
+    def from_detections(cls, frame_id: str, detections: Detections, T_world_from_lidar: np.ndarray) -> FramePredictions:
+        """A detector's output of one frame (no track ids: detection results only)."""
+        return cls(frame_id, detections.boxes, detections.class_names, detections.scores, T_world_from_lidar)
 
     def to_world(self) -> SampleBoxes:
         """The predictions as world-frame :class:`SampleBoxes`."""
