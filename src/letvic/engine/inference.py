@@ -25,7 +25,7 @@ class InferenceRun:
     """What :func:`track_dataset` produced.
 
     Attributes:
-        tracking: per-frame reported tracks (track ids unique per sequence: "<sequence>_<id>").
+        tracking: per-frame reported tracks (ids unique within a sequence: the state restarts per sequence).
         detection: per-frame scored boxes of all queries above ``min_detection_score``.
         frames: frames processed. vehicle_only_frames: frames without an infrastructure sweep.
         seconds: wall time of the model steps (excluding data reading).
@@ -52,7 +52,7 @@ def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min
     run = InferenceRun()
     total = len(dataset)
     bar = tqdm(total=total, desc="track", unit="frame", disable=not progress, dynamic_ncols=True)
-    for seq, indices in dataset.sequences().items():
+    for indices in dataset.sequences().values():
         state = model.initial_state()
         for index in indices:
             frame = dataset[index]
@@ -63,11 +63,9 @@ def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min
             run.frames += 1
             run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
             pose = frame.vehicle.T_world_from_lidar
-            tracks = out.tracked_objects(classes)
-            run.tracking.append(FramePredictions(frame.frame_id, tracks.boxes, tracks.class_names, tracks.scores, pose,
-                                                 [f"{seq}_{i}" for i in tracks.track_ids]))
-            dets = out.detections(classes, min_detection_score, max_detections)
-            run.detection.append(FramePredictions(frame.frame_id, dets.boxes, dets.class_names, dets.scores, pose))
+            run.tracking.append(FramePredictions.from_tracked(frame.frame_id, out.tracked_objects(classes), pose))
+            run.detection.append(FramePredictions.from_detections(
+                frame.frame_id, out.detections(classes, min_detection_score, max_detections), pose))
             bar.update(1)
             bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
     bar.close()
