@@ -116,3 +116,18 @@ def test_time_budget_shortens_the_horizon(tmp_path):
     assert result.steps == 3  # fitted horizon = max(step + 1, budget / seconds per step)
     budget = [r for r in read_log(tmp_path / "b" / "log.jsonl") if r["kind"] == "budget"]
     assert budget and budget[0]["total_steps"] == 3
+
+
+def test_init_from_starts_from_given_weights(tmp_path):
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    second = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0",
+                                                  f"init_from={first.final_weights}"]), progress=False)
+    a, b = first.model.state_dict(), second.model.state_dict()
+    for k in a:
+        if "running" not in k and "num_batches" not in k:  # lr 0: only batch-norm statistics move
+            torch.testing.assert_close(a[k], b[k], msg=k)
+    from letvic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="do not fit"):
+        train(FIXTURE, tmp_path / "c", _cfg(["max_iters=1", "model.decoder.num_queries=7",
+                                             f"init_from={first.final_weights}"]), progress=False)

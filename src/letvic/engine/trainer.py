@@ -56,6 +56,8 @@ class TrainConfig:
         time_budget_s: fit the run into this wall time (0: no limit): after ``budget_probe_steps`` steps
             the measured throughput shortens the schedule's horizon so that the cosine completes in time.
         budget_probe_steps: steps timed before the horizon is fitted to the budget.
+        init_from: start from these weights (a ``.safetensors`` of the same model configuration) instead
+            of a random initialisation - a new schedule on top of a finished run ("" : random init).
         threads: torch intra-op threads per process (0: torch's default). On a shared CPU, 1 thread
             per process avoids the heavy slow-down of oversubscribed OpenMP threads.
         seed: seeds model init, dropout / query-interaction randomness and the clip draws.
@@ -78,6 +80,7 @@ class TrainConfig:
     num_workers: int = 2
     time_budget_s: float = 0.0
     budget_probe_steps: int = 30
+    init_from: str = ""
     threads: int = 0
     seed: int = 0
     bf16: bool = False
@@ -188,6 +191,12 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
+    if cfg.init_from and not resume:
+        tensors, _ = load_weights(cfg.init_from)
+        try:
+            model.load_state_dict(tensors)
+        except RuntimeError as exc:
+            raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
     forward = ClipForward(model)
     wrapped: nn.Module = forward
     if info.distributed:
