@@ -44,3 +44,14 @@ def test_training_state_refuses_code(tmp_path):
         pickle.dump({"x": Evil()}, f, protocol=2)
     with pytest.raises(DataFormatError, match="evil.pt"):
         load_training_state(evil)
+
+
+def test_written_files_have_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    path = tmp_path / "p.safetensors"
+    save_weights(path, {"w": torch.zeros(2)}, {})
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
