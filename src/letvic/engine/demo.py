@@ -1,7 +1,8 @@
 """``letvic demo``: the whole system in a few minutes on a CPU.
 
 1. Simulates the ``demo`` preset (unless ``--data`` names an SPD root, or it was simulated before).
-2. Tracks its validation split with the shipped LET-VIC and LET-V ``small`` models.
+2. Tracks its validation split with the shipped LET-VIC and LET-V models (``src/letvic/assets/models``,
+   how they were trained: docs/training.md).
 3. Evaluates both with the nuScenes protocol and prints one table.
 4. Draws side-by-side BEV frames of both models' tracks (PNG) and an animation (GIF).
 """
@@ -17,7 +18,7 @@ from letvic.errors import ConfigError
 
 #: the shipped checkpoints (package data, so an installed letvic finds them)
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
-SHIPPED = {"LET-VIC": ASSETS / "letvic_small.safetensors", "LET-V": ASSETS / "letv_small.safetensors"}
+SHIPPED = {"LET-VIC": ASSETS / "letvic_tiny.safetensors", "LET-V": ASSETS / "letv_tiny.safetensors"}
 
 
 @dataclass(frozen=True)
