@@ -41,3 +41,27 @@ def test_missing_checkpoint_named(tmp_path):
     with pytest.raises(ConfigError, match="nope.safetensors"):
         run_demo(DemoConfig(out=tmp_path, data=FIXTURE, models={"LET-VIC": tmp_path / "nope.safetensors"}),
                  progress=False)
+
+
+def test_tracking_results_respect_the_box_limit(tiny_checkpoints):
+    from dataclasses import replace
+
+    import numpy as np
+
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.engine.inference import track_dataset
+    from letvic.engine.trainer import load_model
+    from letvic.models.letvic import LETVIC
+
+    trained = load_model(tiny_checkpoints["LET-VIC"])
+    everything = replace(trained.cfg.tracking, birth_score=0.0, miss_score=0.0, report_score=0.0)
+    model = LETVIC(replace(trained.cfg, tracking=everything))  # every query becomes a reported track
+    model.load_state_dict(trained.state_dict())
+    ds = SPDDataset(FIXTURE, split="val")
+    run = track_dataset(model, ds, progress=False, max_tracks=3)
+    assert run.capped_frames == len(ds) == len(run.tracking)
+    for pred in run.tracking:
+        assert len(pred.boxes) == 3
+    uncapped = track_dataset(model, ds, progress=False)
+    best = np.sort(uncapped.tracking[0].score)[::-1][:3]
+    np.testing.assert_allclose(np.sort(run.tracking[0].score)[::-1], best)

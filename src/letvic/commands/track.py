@@ -48,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
     detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
     print(f"tracked {run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on "
-          f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}")
+          f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}; "
+          f"frames capped at the protocol's box limit: {run_.capped_frames}")
     print(f"wrote {tracking} and {detection}")
     return 0

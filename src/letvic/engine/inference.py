@@ -11,10 +11,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from letvic.data.spd_reader import SPDDataset
+from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import FramePredictions
 from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
@@ -28,6 +30,7 @@ class InferenceRun:
         tracking: per-frame reported tracks (ids unique within a sequence: the state restarts per sequence).
         detection: per-frame scored boxes of all queries above ``min_detection_score``.
         frames: frames processed. vehicle_only_frames: frames without an infrastructure sweep.
+        capped_frames: frames that reported more than ``max_tracks`` tracks (best ones kept).
         seconds: wall time of the model steps (excluding data reading).
     """
 
@@ -35,6 +38,7 @@ class InferenceRun:
     detection: list[FramePredictions] = field(default_factory=list)
     frames: int = 0
     vehicle_only_frames: int = 0
+    capped_frames: int = 0
     seconds: float = 0.0
 
     @property
@@ -44,8 +48,12 @@ class InferenceRun:
 
 @torch.no_grad()
 def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min_detection_score: float = 0.05,
-                  max_detections: int = 300) -> InferenceRun:
-    """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence."""
+                  max_detections: int = 300, max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample) -> InferenceRun:
+    """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence.
+
+    A results file may hold at most ``max_tracks`` boxes per frame (the protocol's limit): a frame
+    reporting more keeps its best-scoring tracks (the others stay alive in the model's state).
+    """
     model.eval()
     lifecycle = Lifecycle(model.cfg.tracking)
     classes = model.cfg.classes
@@ -63,7 +71,11 @@ def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min
             run.frames += 1
             run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
             pose = frame.vehicle.T_world_from_lidar
-            run.tracking.append(FramePredictions.from_tracked(frame.frame_id, out.tracked_objects(classes), pose))
+            tracks = out.tracked_objects(classes)
+            if len(tracks) > max_tracks:
+                tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
+                run.capped_frames += 1
+            run.tracking.append(FramePredictions.from_tracked(frame.frame_id, tracks, pose))
             run.detection.append(FramePredictions.from_detections(
                 frame.frame_id, out.detections(classes, min_detection_score, max_detections), pose))
             bar.update(1)
