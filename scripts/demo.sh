@@ -4,4 +4,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 . .venv/bin/activate
-letvic inspect tests/fixtures/spd_mini "$@"
+letvic demo "$@"
