@@ -131,3 +131,13 @@ def test_init_from_starts_from_given_weights(tmp_path):
     with pytest.raises(ConfigError, match="do not fit"):
         train(FIXTURE, tmp_path / "c", _cfg(["max_iters=1", "model.decoder.num_queries=7",
                                              f"init_from={first.final_weights}"]), progress=False)
+
+
+def test_final_validation_is_logged(tmp_path):
+    result = train(FIXTURE, tmp_path / "v", TrainConfig.for_preset("tiny", [
+        "clips.length=2", "num_workers=0", "max_iters=1", "val_split=val"]), progress=False)
+    assert set(result.val_metrics) >= {"mAP", "AMOTA", "AMOTP", "MOTA", "IDS", "ms_per_frame"}
+    assert [r for r in read_log(tmp_path / "v" / "log.jsonl") if r["kind"] == "val"]
+    none = train(FIXTURE, tmp_path / "n", TrainConfig.for_preset("tiny", [
+        "clips.length=2", "num_workers=0", "max_iters=1", "val_split=test"]), progress=False)
+    assert none.val_metrics is None  # the fixture's test split is empty: not validated, no crash

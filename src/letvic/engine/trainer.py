@@ -153,15 +153,23 @@ class TrainResult:
     val_metrics: dict | None = None
 
 
-def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict:
-    """Track the validation split and evaluate it (mAP, AMOTA, AMOTP, MOTA, IDS, ms per frame)."""
+def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
+    """Track the validation split and evaluate it (mAP, AMOTA, AMOTP, MOTA, IDS, ms per frame).
+
+    None when the root has no such split, or it is empty (such a root is simply not validated).
+    """
     from letvic.engine.inference import track_dataset
     from letvic.eval.ground_truth import ground_truth_from_spd
     from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json
     from letvic.eval.results import results_from_predictions
 
-    ds = SPDDataset(data, split=cfg.val_split, latency_frames=cfg.val_latency_frames,
-                    latency_convention=cfg.clips.latency_convention)
+    try:
+        ds = SPDDataset(data, split=cfg.val_split, latency_frames=cfg.val_latency_frames,
+                        latency_convention=cfg.clips.latency_convention)
+    except LetvicError:
+        return None
+    if len(ds) == 0:
+        return None
     run = track_dataset(model, ds, progress=False)
     gt = ground_truth_from_spd(data, cfg.val_split)
     det = evaluate_detection(gt, results_from_predictions(run.detection, "detection"))
@@ -242,7 +250,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     bar = tqdm(total=total, initial=step, desc="train", unit="clip", disable=not (progress and info.is_main),
                dynamic_ncols=True)
     model.train()
-    stopped = False
+    stopped, saved_step = False, -1
     while step < total and not stopped:
         sampler.set_epoch(epoch)
         dataset.set_epoch(epoch)
@@ -277,31 +285,27 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
                 log.log(step, "train", {"loss": value, "lr": optimizer.param_groups[0]["lr"],
                                         "grad_norm": float(grad_norm), "clips_per_s": rate * info.world_size,
                                         **stats})
-            if cfg.val_every and step % cfg.val_every == 0 and step < total and info.is_main:
+            if cfg.val_every and cfg.val_split and step % cfg.val_every == 0 and step < total and info.is_main:
                 val_metrics = _validate(model, data, cfg)
-                log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
+                if val_metrics is not None:
+                    log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
             if step % cfg.checkpoint_every == 0:
                 checkpoint("last")
+                saved_step = step
             stopped = stop_after is not None and done_this_call >= stop_after
             if step >= total or stopped:
                 break
         else:
             epoch, pos = epoch + 1, 0
     bar.close()
-    checkpoint("last")
+    if saved_step != step:
+        checkpoint("last")
     final = out / "final.safetensors"
     if step >= total:
         final = checkpoint("final")
-        if cfg.val_split and info.is_main and _has_split(data, cfg.val_split):
+        if cfg.val_split and info.is_main:
             val_metrics = _validate(model, data, cfg)
-            log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
+            if val_metrics is not None:
+                log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
     log.close()
     return TrainResult(model, out, step, time.perf_counter() - start_time, losses, final, val_metrics)
-
-
-def _has_split(data: Path, split: str) -> bool:
-    """Whether the root has a non-empty split of that name (a root without one is not validated)."""
-    try:
-        return len(SPDDataset(data, split=split)) > 0
-    except LetvicError:
-        return False
