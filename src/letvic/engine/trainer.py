@@ -12,6 +12,7 @@ for ``--resume``), and ``final.safetensors``. Only rank 0 writes. All writes are
 
 from __future__ import annotations
 
+import enum
 import json
 import time
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,8 @@ import torch.utils.data
 from torch import nn
 from tqdm.auto import tqdm
 
+from letvic.baselines.pointpillars.config import PointPillarsConfig
+from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.spd_reader import SPDDataset
 from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
@@ -36,6 +39,15 @@ from letvic.models.letvic import LETVIC
 from letvic.overrides import apply_overrides, from_dict, to_dict
 
 
+class Architecture(enum.Enum):
+    """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section) or the PointPillars baseline
+    (the ``pointpillars`` section, trained frame by frame by
+    :class:`letvic.baselines.pointpillars.training.FrameForward`)."""
+
+    LETVIC = "letvic"
+    POINTPILLARS = "pointpillars"
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Everything ``letvic train`` needs; ``--set`` overrides any key (e.g. ``model.encoder.num_layers=2``).
@@ -43,6 +55,8 @@ class TrainConfig:
     Attributes:
         preset: the model preset the ``model`` section starts from (recorded for the record).
         model: the model configuration.
+        architecture: LETVIC (``model``) or POINTPILLARS (``pointpillars``).
+        pointpillars: the PointPillars baseline's configuration (used when ``architecture`` is POINTPILLARS).
         clips: clip length, latency set, augmentation.
         optim: optimiser and schedule.
         epochs: passes over the training clips (ignored when ``max_iters`` > 0).
@@ -67,6 +81,8 @@ class TrainConfig:
 
     preset: str = "small"
     model: ModelConfig = field(default_factory=lambda: preset("small"))
+    architecture: Architecture = Architecture.LETVIC
+    pointpillars: PointPillarsConfig = field(default_factory=lambda: pointpillars_preset("small"))
     clips: ClipConfig = field(default_factory=ClipConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     epochs: int = 20
@@ -94,6 +110,16 @@ class TrainConfig:
             cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=10), checkpoint_every=50)
         elif name == "small":
             cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100))
+        return apply_overrides(cfg, list(overrides))
+
+    @classmethod
+    def for_pointpillars(cls, name: str, fusion: str = "vehicle", overrides: list[str] = ()) -> TrainConfig:
+        """The PointPillars preset ``name`` with ``fusion``: the same-named LET-VIC preset's optimiser and
+        schedule, clips of one frame, the whole detector at the full learning rate (it trains from
+        scratch: no backbone factor); then ``--set`` overrides."""
+        cfg = cls.for_preset(name)
+        cfg = replace(cfg, architecture=Architecture.POINTPILLARS, pointpillars=pointpillars_preset(name, fusion),
+                      clips=replace(cfg.clips, length=1), optim=replace(cfg.optim, backbone_lr_mult=1.0))
         return apply_overrides(cfg, list(overrides))
 
 
@@ -170,7 +196,12 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
         return None
     if len(ds) == 0:
         return None
-    run = track_dataset(model, ds, progress=False)
+    if cfg.architecture is Architecture.POINTPILLARS:
+        from letvic.baselines.pipeline import detect_and_track
+
+        run = detect_and_track(model, ds, progress=False)  # PointPillars + AB3DMOT
+    else:
+        run = track_dataset(model, ds, progress=False)
     gt = ground_truth_from_spd(data, cfg.val_split)
     det = evaluate_detection(gt, results_from_predictions(run.detection, "detection"))
     trk = evaluate_tracking(gt, results_from_predictions(run.tracking, "tracking"))
@@ -198,14 +229,24 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
+    if cfg.architecture is Architecture.POINTPILLARS:
+        from letvic.baselines.pointpillars.detector import PointPillars
+
+        model = PointPillars(cfg.pointpillars).to(info.device)
+    else:
+        model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
     if cfg.init_from and not resume:
         tensors, _ = load_weights(cfg.init_from)
         try:
             model.load_state_dict(tensors)
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
-    forward = ClipForward(model)
+    if cfg.architecture is Architecture.POINTPILLARS:
+        from letvic.baselines.pointpillars.training import FrameForward
+
+        forward = FrameForward(model)
+    else:
+        forward = ClipForward(model)
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -239,6 +280,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         path = out / f"{name}.safetensors"
         if info.is_main:
             meta = {"model": to_dict(cfg.model), "preset": cfg.preset, "step": step}
+            if cfg.architecture is Architecture.POINTPILLARS:  # letvic.baselines.pipeline.load_detector reads it
+                meta = {"architecture": cfg.architecture.value, "pointpillars": to_dict(cfg.pointpillars),
+                        "preset": cfg.preset, "step": step}
             save_weights(path, model.state_dict(), meta)
             if name == "last":
                 save_training_state(out / "last.state.pt", {

@@ -1,0 +1,100 @@
+"""Tracking by detection over a dataset: a PointPillars checkpoint per frame, then AB3DMOT.
+
+:func:`load_detector` rebuilds a detector from a weights file written by ``letvic train --model
+pointpillars`` (its configuration travels in the metadata); :func:`detect_and_track` runs it over
+every sequence of an :class:`~letvic.data.spd_reader.SPDDataset` (time order, a fresh tracker per
+sequence) and returns the same :class:`~letvic.engine.inference.InferenceRun` as LET-VIC's
+``track_dataset``, so the results files and metrics are produced the same way.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from letvic.baselines.ab3dmot.tracker import AB3DMOT, AB3DMOTConfig
+from letvic.baselines.pointpillars.config import FusionMode, PointPillarsConfig
+from letvic.baselines.pointpillars.detector import PointPillars
+from letvic.data.spd_reader import SPDDataset
+from letvic.engine.checkpoint import load_weights
+from letvic.engine.inference import InferenceRun
+from letvic.errors import ConfigError, DataFormatError
+from letvic.eval.protocol import SPD_NUSCENES_V1
+from letvic.eval.results import FramePredictions
+from letvic.overrides import from_dict
+
+#: the architecture name written into the checkpoint metadata by training
+ARCHITECTURE = "pointpillars"
+
+
+def load_detector(path: str | Path, device: torch.device | str = "cpu") -> PointPillars:
+    """A PointPillars detector (in eval mode) from a weights file written by training.
+
+    Raises:
+        DataFormatError: if the file is not a PointPillars checkpoint (e.g. a LET-VIC one).
+    """
+    tensors, meta = load_weights(path)
+    arch = meta.get("architecture", "letvic")
+    if arch != ARCHITECTURE or "pointpillars" not in meta:
+        raise DataFormatError(path, f"not a PointPillars checkpoint (architecture {arch!r}; expected "
+                                    f"{ARCHITECTURE!r} with a 'pointpillars' configuration)",
+                              field="metadata.letvic.architecture")
+    try:
+        cfg = from_dict(PointPillarsConfig, meta["pointpillars"])
+    except (ConfigError, TypeError) as exc:
+        raise DataFormatError(path, f"invalid PointPillars configuration ({exc})", field="metadata.letvic.pointpillars") \
+            from None
+    model = PointPillars(cfg)
+    try:
+        model.load_state_dict(tensors)
+    except RuntimeError as exc:
+        raise DataFormatError(path, f"weights do not fit the stored configuration ({exc})") from None
+    return model.to(device).eval()
+
+
+@torch.no_grad()
+def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DMOTConfig | None = None,
+                     progress: bool = True) -> InferenceRun:
+    """Detect every frame of ``dataset`` and track the detections with AB3DMOT, sequence by sequence.
+
+    Args:
+        detector: the detector (put in eval mode here).
+        dataset: the frames (latency and calibration as the dataset pairs them).
+        tracker: AB3DMOT parameters, including the tracking frame (default: DAIR-V2X's, vehicle frame).
+        progress: show a progress bar.
+
+    Returns:
+        the run: ``tracking`` (confirmed tracks per frame, at most the protocol's 500 boxes, best
+        scores kept, ``capped_frames`` counted), ``detection`` (the detector's boxes per frame),
+        ``frames``, ``vehicle_only_frames`` (no infrastructure sweep, or a vehicle-only detector),
+        ``seconds`` (detection + tracking wall time, excluding data reading).
+    """
+    detector.eval()
+    config = tracker or AB3DMOTConfig()
+    max_tracks = SPD_NUSCENES_V1.max_boxes_per_sample
+    run = InferenceRun()
+    bar = tqdm(total=len(dataset), desc="detect+track", unit="frame", disable=not progress, dynamic_ncols=True)
+    for indices in dataset.sequences().values():
+        ab3dmot = AB3DMOT(config)
+        for index in indices:
+            frame = dataset[index]
+            pose = frame.vehicle.T_world_from_lidar
+            t0 = time.perf_counter()
+            detections = detector.detect(frame)
+            tracks = ab3dmot.step(detections, pose)
+            run.seconds += time.perf_counter() - t0
+            run.frames += 1
+            run.vehicle_only_frames += frame.infrastructure is None or detector.cfg.fusion is FusionMode.VEHICLE
+            if len(tracks) > max_tracks:
+                tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
+                run.capped_frames += 1
+            run.tracking.append(FramePredictions.from_tracked(frame.frame_id, tracks, pose))
+            run.detection.append(FramePredictions.from_detections(frame.frame_id, detections, pose))
+            bar.update(1)
+            bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
+    bar.close()
+    return run

@@ -1,0 +1,54 @@
+"""Tracking by detection: a PointPillars checkpoint per frame, AB3DMOT across frames; writes the results files.
+
+Example:
+  letvic baseline --detector runs/pointpillars_early_small/final.safetensors --data sim/benchmark \
+      --split val --latency-frames 2 --out results/pp_early_200ms.json
+writes results/pp_early_200ms.json (tracking) and results/pp_early_200ms.detection.json (the
+detector's boxes), the same files as ``letvic track``; score them with ``letvic evaluate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.add_argument("--detector", required=True,
+                   help="PointPillars weights written by letvic train --model pointpillars (.safetensors)")
+    p.add_argument("--data", required=True, help="SPD root")
+    p.add_argument("--split", default="val", help="train, val, test or all (default val)")
+    p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
+    p.add_argument("--latency-convention", default="letvic", choices=["letvic", "dair"])
+    p.add_argument("--tracking-frame", default="vehicle", choices=["vehicle", "world"],
+                   help="AB3DMOT's frame: the vehicle LiDAR frame as DAIR-V2X releases it (default), or the "
+                        "world frame (ego motion removed)")
+    p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
+    from letvic.baselines.pipeline import detect_and_track, load_detector
+    from letvic.commands.track import detection_path
+    from letvic.data.latency import LatencyConvention
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.engine.distributed import pick_device
+    from letvic.eval.results import results_from_predictions, write_results
+
+    device = pick_device(args.device)
+    detector = load_detector(args.detector, device)
+    split = None if args.split == "all" else args.split
+    ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
+                    latency_convention=LatencyConvention.parse(args.latency_convention))
+    frame = TrackingFrame.WORLD if args.tracking_frame == "world" else TrackingFrame.SENSOR
+    run_ = detect_and_track(detector, ds, AB3DMOTConfig(tracking_frame=frame), progress=not args.no_progress)
+    tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
+    detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
+    print(f"PointPillars ({detector.cfg.fusion.value} fusion) + AB3DMOT ({args.tracking_frame} frame): "
+          f"{run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on {device}; "
+          f"vehicle-only frames (no infrastructure sweep, or a vehicle-only detector): {run_.vehicle_only_frames}; "
+          f"frames capped at the protocol's box limit: {run_.capped_frames}")
+    print(f"wrote {tracking} and {detection}")
+    return 0
