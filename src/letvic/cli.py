@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "track": ("letvic.commands.track", "track an SPD split with a checkpoint and write results files"),
     "baseline": ("letvic.commands.baseline", "PointPillars + AB3DMOT over an SPD split; writes results files"),
     "demo": ("letvic.commands.demo", "simulate, track with the shipped LET-VIC and LET-V, evaluate, draw"),
+    "benchmark": ("letvic.commands.benchmark", "the paper's tables (latency, CEC, sparse), cost and visuals, cached"),
 }
 
 

@@ -1,0 +1,180 @@
+"""Typed configuration of the benchmark suite: which suites, latencies, data, training budget, models.
+
+``SuiteConfig`` is everything ``letvic benchmark`` needs; ``ModelEntry`` describes one model of the
+suite (where its checkpoint lives and how to train it). No registry: the model list is the plain
+function :func:`letvic.suite.models.model_entries`.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from letvic.errors import ConfigError
+from letvic.sim.config import SimConfig
+from letvic.sim.config import preset as sim_preset
+
+#: where shipped checkpoints live (package data); the same folder as ``letvic.engine.demo.ASSETS``
+ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
+
+
+class Suite(enum.Enum):
+    """One experiment of the paper: LATENCY (Table I), CEC (Table III), SPARSE (Table II)."""
+
+    LATENCY = "latency"
+    CEC = "cec"
+    SPARSE = "sparse"
+
+    @classmethod
+    def parse_list(cls, text: str) -> tuple[Suite, ...]:
+        """``"latency"``, ``"cec,sparse"`` or ``"all"`` -> suites in table order."""
+        names = [t.strip() for t in text.split(",") if t.strip()]
+        if names == ["all"]:
+            return (cls.LATENCY, cls.CEC, cls.SPARSE)
+        out = []
+        for n in names:
+            try:
+                out.append(cls(n))
+            except ValueError:
+                raise ConfigError(f"--suite: {n!r} is not one of {[s.value for s in cls] + ['all']}") from None
+        if not out:
+            raise ConfigError("--suite: expected at least one of latency, cec, sparse, all")
+        return tuple(out)
+
+
+class ModelKind(enum.Enum):
+    """How a checkpoint is run: LETVIC (LET-VIC / LET-V, ``track_dataset``) or POINTPILLARS (+ AB3DMOT)."""
+
+    LETVIC = "letvic"
+    POINTPILLARS = "pointpillars"
+
+
+class DataKind(enum.Enum):
+    """Which dataset of the suite: the main one (``benchmark`` preset or ``--data``), the same scenes
+    without calibration error (CEC upper bound), or the ``sparse`` preset."""
+
+    MAIN = "main"
+    CLEAN = "clean"
+    SPARSE = "sparse"
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """One model of the suite.
+
+    Attributes:
+        name: the checkpoint stem, also the ``--models`` name and the run folder name ("letvic_small").
+        display: the table name ("LET-VIC", "PointPillars (early) + AB3DMOT").
+        kind: how it is run.
+        suite: the suite whose table it belongs to.
+        checkpoint: the shipped weights (``src/letvic/assets/models/<name>.safetensors``).
+        train_preset: the ``TrainConfig.for_preset`` preset used when ``--train`` trains it.
+        train_overrides: ``--set`` overrides on top of the preset ("model.use_infrastructure=false").
+        train_data: the dataset whose train split it is trained on.
+        fusion: PointPillars fusion mode ("vehicle", "early", "intermediate", "late"); "" for LET-VIC.
+    """
+
+    name: str
+    display: str
+    kind: ModelKind
+    suite: Suite
+    checkpoint: Path
+    train_preset: str = "small"
+    train_overrides: tuple[str, ...] = ()
+    train_data: DataKind = DataKind.MAIN
+    fusion: str = ""
+
+    def train_config(self, extra_overrides: tuple[str, ...] = (), time_budget_s: float = 0.0, threads: int = 0,
+                     device: str = "auto"):
+        """The :class:`~letvic.engine.trainer.TrainConfig` that trains this model.
+
+        Raises:
+            ConfigError: an override the trainer does not know (e.g. a PointPillars key before that
+                architecture exists in the trainer).
+        """
+        from letvic.engine.trainer import TrainConfig
+
+        cfg = TrainConfig.for_preset(self.train_preset, list(self.train_overrides) + list(extra_overrides))
+        return replace(cfg, time_budget_s=float(time_budget_s), threads=int(threads), device=device)
+
+
+@dataclass(frozen=True)
+class SuiteConfig:
+    """Everything one ``letvic benchmark`` run needs.
+
+    Attributes:
+        data: an SPD root for the latency and CEC suites (None: simulate ``benchmark_sim`` into out/data).
+        out: output folder (data/, train/, track/, cost/, visual/, plots/, results.json, results.md).
+        suites: the suites to run.
+        latencies_ms: infrastructure delays (milliseconds; frames = round(ms / frame interval)).
+        split: the split tracked and evaluated.
+        train: train missing checkpoints (else their rows say "not available (run with --train)").
+        budget_min: training wall-time budget per model (minutes; the trainer fits its schedule to it).
+        device: "auto", "cpu", "cuda".
+        threads: torch threads (0: torch's default).
+        models: restrict to these model names or display names (empty: all).
+        clean_data: the ``data`` scenes without calibration error (CEC upper bound); simulated when
+            ``data`` is None, else the upper-bound columns are not available unless given.
+        sparse_data: an SPD root for the sparse suite (None: simulate ``sparse_sim`` into out/data).
+        benchmark_sim, sparse_sim: the simulator configs used when simulating.
+        preset: the model preset the suite's models are trained from ("small"; "tiny" in tests).
+        train_overrides: extra ``--set`` overrides for every training run (tests: "max_iters=1").
+        visual_frames: frames of the first sequence drawn in the visual comparison (0: none).
+        cost_frames: frames run for the peak-memory measurement.
+        assets: the folder holding the shipped checkpoints.
+        progress: tqdm bars.
+    """
+
+    data: Path | None = None
+    out: Path = Path("benchmark_out")
+    suites: tuple[Suite, ...] = (Suite.LATENCY, Suite.CEC, Suite.SPARSE)
+    latencies_ms: tuple[int, ...] = (0, 100, 200, 300)
+    split: str = "val"
+    train: bool = False
+    budget_min: float = 60.0
+    device: str = "auto"
+    threads: int = 0
+    models: tuple[str, ...] = ()
+    clean_data: Path | None = None
+    sparse_data: Path | None = None
+    benchmark_sim: SimConfig = field(default_factory=lambda: sim_preset("benchmark"))
+    sparse_sim: SimConfig = field(default_factory=lambda: sim_preset("sparse"))
+    preset: str = "small"
+    train_overrides: tuple[str, ...] = ()
+    visual_frames: int = 8
+    cost_frames: int = 5
+    assets: Path = ASSETS
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.latencies_ms or any(int(x) < 0 for x in self.latencies_ms):
+            raise ConfigError(f"latencies_ms must be non-negative milliseconds, got {self.latencies_ms}")
+        if self.budget_min < 0:
+            raise ConfigError(f"budget_min must be >= 0 minutes, got {self.budget_min}")
+        if not self.suites:
+            raise ConfigError("suites: expected at least one of latency, cec, sparse")
+
+    @property
+    def clean_sim(self) -> SimConfig:
+        """The benchmark scenes without calibration error (same seed: the same scenes and GT)."""
+        return self.benchmark_sim.replace(calib_error_m=0.0, calib_error_deg=0.0)
+
+
+def parse_latencies(text: str) -> tuple[int, ...]:
+    """``"0,100,200,300"`` -> (0, 100, 200, 300); raises ConfigError naming the bad value."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            value = int(part)
+        except ValueError:
+            raise ConfigError(f"--latencies: {part!r} is not an integer number of milliseconds") from None
+        if value < 0:
+            raise ConfigError(f"--latencies: {value} ms is negative")
+        out.append(value)
+    if not out:
+        raise ConfigError("--latencies: expected comma-separated milliseconds, e.g. 0,100,200,300")
+    return tuple(dict.fromkeys(out))

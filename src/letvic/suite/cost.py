@@ -1,0 +1,187 @@
+"""Cost stage: parameters, MACs per frame, inference time, peak memory, and bytes sent per frame.
+
+- parameters: all parameters of the model; MACs: :func:`letvic.models.complexity.count_macs` on a
+  synthetic cooperative frame (LET-VIC / LET-V); for PointPillars torch's FLOP counter around one
+  ``detect`` (None when it cannot count it).
+- inference ms per frame: from the tracking run at the first latency on the main data.
+- peak memory: while ``cost_frames`` real frames run. CUDA: ``torch.cuda.max_memory_allocated``
+  after a reset. CPU: growth of the peak resident set size (Linux ``VmHWM``, reset through
+  ``/proc/self/clear_refs``; where that reset is not allowed, the growth of the process's all-time
+  peak, which can read 0 when an earlier stage peaked higher).
+- bytes sent: what the vehicle receives per frame from the infrastructure. LET-VIC: the
+  infrastructure side's multi-level BEV feature maps (``LETVIC.side_features``) that VIC
+  cross-attention samples, at float32 and float16; LET-V and PointPillars (vehicle): 0; early fusion:
+  the raw points; intermediate fusion: the infrastructure trunk outputs (all FPN levels: an upper
+  bound if the detector fuses fewer); late fusion: its boxes, estimated as the infrastructure label
+  count x 9 float32 values. The raw infrastructure point cloud (N x 4 float32) is the reference.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.config import ModelEntry, ModelKind
+from letvic.suite.datasets import SuiteDataset
+from letvic.suite.rows import CostRow
+
+COST_VERSION = 1
+_BOX_VALUES = 9  # centre (3), size (3), yaw, score, class
+
+
+def _rss_kib(field: str) -> int | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+class PeakMemory:
+    """Context manager measuring peak memory growth (MiB) of the block on ``device``; ``.mib`` after."""
+
+    def __init__(self, device) -> None:
+        self.device = device
+        self.mib: float | None = None
+
+    def __enter__(self) -> PeakMemory:
+        import torch
+
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+            torch.cuda.reset_peak_memory_stats(self.device)
+            self._base = torch.cuda.memory_allocated(self.device)
+            return self
+        try:
+            Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS
+        except OSError:
+            pass
+        self._base = _rss_kib("VmRSS")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import torch
+
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+            self.mib = (torch.cuda.max_memory_allocated(self.device) - self._base) / 2**20
+            return
+        peak = _rss_kib("VmHWM")
+        if peak is not None and self._base is not None:
+            self.mib = max(0, peak - self._base) / 1024.0
+
+
+def _frames(dataset: SuiteDataset, split: str, n: int) -> list:
+    """Up to ``n`` frames of the split with an infrastructure sweep (fewer if the split has fewer)."""
+    from letvic.data.spd_reader import SPDDataset
+
+    ds = SPDDataset(dataset.root, split=split)
+    out = []
+    for i in range(len(ds)):
+        frame = ds[i]
+        if frame.infrastructure is not None:
+            out.append(frame)
+        if len(out) >= n:
+            break
+    return out or [ds[0]]
+
+
+def _letvic_cost(model, frames: list, device, row: CostRow) -> None:
+    from letvic.models.complexity import count_macs, synthetic_frame
+    from letvic.models.lifecycle import Lifecycle
+
+    row.macs = int(count_macs(model, synthetic_frame(model.cfg)).total)
+    state = model.initial_state()
+    lifecycle = Lifecycle(model.cfg.tracking)
+    model.eval()
+    import torch
+
+    with torch.no_grad():
+        sides = model.side_features(model.prepare(frames[0], state, with_gt=False))
+        numel = sum(t.numel() for side in sides[1:] for t in side.levels)
+        with PeakMemory(device) as mem:
+            for frame in frames:
+                state = model.step(frame, state, lifecycle).state
+    row.peak_memory_mb = mem.mib
+    row.sent_bytes_fp32, row.sent_bytes_fp16 = 4.0 * numel, 2.0 * numel
+    row.what_is_sent = (f"infrastructure BEV features, {len(sides[1].levels)} levels" if len(sides) > 1
+                        else "nothing (vehicle only)")
+
+
+def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: CostRow) -> None:
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from letvic.models.trunk import BEVTrunk
+
+    detector.eval()
+    outputs: list[int] = []
+    hooks = [m.register_forward_hook(lambda _m, _i, out: outputs.append(
+        sum(t.numel() for t in (out if isinstance(out, (list, tuple)) else [out]))))
+        for m in detector.modules() if isinstance(m, BEVTrunk)]
+    try:
+        with torch.no_grad():
+            try:
+                counter = FlopCounterMode(display=False)
+                with counter:
+                    detector.detect(frames[0])
+                row.macs = int(counter.get_total_flops() // 2)
+            except Exception:  # noqa: BLE001 - a model the counter cannot trace: MACs unknown
+                row.macs = None
+            trunk_calls = list(outputs)
+            with PeakMemory(device) as mem:
+                for frame in frames:
+                    detector.detect(frame)
+    finally:
+        for h in hooks:
+            h.remove()
+    row.peak_memory_mb = mem.mib
+    inf_points = float(sum(len(f.infrastructure.points) for f in frames if f.infrastructure is not None)
+                       / max(1, len(frames)))
+    match entry.fusion:
+        case "early":
+            sent, row.what_is_sent = 16.0 * inf_points, "raw infrastructure points"
+            row.sent_bytes_fp32, row.sent_bytes_fp16 = sent, sent / 2
+        case "intermediate":
+            numel = float(sum(trunk_calls[1:]))
+            row.sent_bytes_fp32, row.sent_bytes_fp16 = 4 * numel, 2 * numel
+            row.what_is_sent = "infrastructure BEV features (all trunk levels)"
+        case "late":
+            boxes = sum(len(f.infrastructure.labels) for f in frames if f.infrastructure is not None
+                        and f.infrastructure.labels is not None) / max(1, len(frames))
+            row.sent_bytes_fp32, row.sent_bytes_fp16 = 4.0 * _BOX_VALUES * boxes, 2.0 * _BOX_VALUES * boxes
+            row.what_is_sent = "infrastructure boxes (estimated from its label count)"
+        case _:
+            row.sent_bytes_fp32, row.sent_bytes_fp16, row.what_is_sent = 0.0, 0.0, "nothing (vehicle only)"
+
+
+def cost_stage(entry: ModelEntry, checkpoint_sha256: str, get_model, dataset: SuiteDataset, split: str,
+               ms_per_frame: float | None, out: Path, device, frames: int, log: StageLog) -> CostRow:
+    """The :class:`CostRow` of ``entry`` (cached in ``out/cost/<name>/cost.json``)."""
+    folder = out / "cost" / entry.name
+    key = stage_key("cost", COST_VERSION, checkpoint=checkpoint_sha256, data=dataset.key, split=split,
+                    device=str(device), frames=int(frames), ms_per_frame=ms_per_frame)
+    path = folder / "cost.json"
+    if is_fresh(folder, "cost", key) and path.is_file():
+        log.cached("cost", entry.name)
+        return CostRow(**json.loads(path.read_text()))
+    start = time.perf_counter()
+    model = get_model()
+    row = CostRow(entry.name, entry.display, parameters=int(sum(p.numel() for p in model.parameters())),
+                  ms_per_frame=ms_per_frame, device=str(device))
+    sample = _frames(dataset, split, max(1, frames))
+    row.raw_points_bytes = 16.0 * sum(len(f.infrastructure.points) for f in sample if f.infrastructure is not None) \
+        / max(1, sum(f.infrastructure is not None for f in sample))
+    if entry.kind is ModelKind.POINTPILLARS:
+        _pointpillars_cost(entry, model, sample, device, row)
+    else:
+        _letvic_cost(model, sample, device, row)
+    folder.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(row.to_json(), indent=2))
+    mark_done(folder, "cost", key, checkpoint=checkpoint_sha256, device=str(device))
+    log.ran("cost", entry.name, start)
+    return row

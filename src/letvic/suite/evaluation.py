@@ -1,0 +1,68 @@
+"""Evaluate stage: a tracked run's results files -> the suite's metrics (nuScenes protocol, cached).
+
+Detection (mAP) is scored on ``detection.json``, tracking (AMOTA, AMOTP, MOTA, IDS) on
+``tracking.json``, both against :func:`letvic.eval.ground_truth.ground_truth_from_spd` of the split.
+The stage writes ``metrics.json`` (the row metrics plus the full summary) next to the results files;
+its key is the track stage's key plus the protocol name and this stage's version.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.rows import METRICS
+from letvic.suite.tracking import TrackOutput
+
+EVALUATE_VERSION = 1
+
+
+@dataclass
+class GroundTruthCache:
+    """Ground truth per (root, split), read on first use (a fully cached suite reads none)."""
+
+    _gt: dict = field(default_factory=dict)
+
+    def get(self, root: Path, split: str):
+        from letvic.eval.ground_truth import ground_truth_from_spd
+
+        k = (str(root), split)
+        if k not in self._gt:
+            self._gt[k] = ground_truth_from_spd(root, split)
+        return self._gt[k]
+
+
+def row_metrics(summary: dict) -> dict[str, float | None]:
+    """The row metrics of a :func:`letvic.eval.metrics.summary_json` summary (``_car``: the car class)."""
+    car = summary.get("per_class", {}).get("car", {})
+    return {"mAP": summary.get("mAP"), "mAP_car": car.get("AP"), "AMOTA": summary.get("AMOTA"),
+            "AMOTA_car": car.get("AMOTA"), "AMOTP": summary.get("AMOTP"), "AMOTP_car": car.get("AMOTP"),
+            "MOTA": summary.get("MOTA"), "IDS": summary.get("IDS")}
+
+
+def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthCache, log: StageLog,
+                   what: str) -> dict[str, float | None]:
+    """Metrics of a tracked run (``METRICS`` keys), from ``metrics.json`` when its key matches."""
+    from letvic.eval.protocol import SPD_NUSCENES_V1
+
+    key = stage_key("evaluate", EVALUATE_VERSION, track=track.key, protocol=SPD_NUSCENES_V1.name)
+    out = track.folder / "metrics.json"
+    if is_fresh(track.folder, "evaluate", key) and out.is_file():
+        log.cached("evaluate", what)
+        return {k: json.loads(out.read_text())["metrics"].get(k) for k in METRICS}
+    from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json
+    from letvic.eval.results import read_results
+
+    start = time.perf_counter()
+    gt = gts.get(root, split)
+    det = evaluate_detection(gt, read_results(track.detection, "detection"))
+    trk = evaluate_tracking(gt, read_results(track.tracking, "tracking"))
+    summary = summary_json(det, trk)
+    metrics = row_metrics(summary)
+    out.write_text(json.dumps({"metrics": metrics, "summary": summary}, indent=2))
+    mark_done(track.folder, "evaluate", key, track=track.key)
+    log.ran("evaluate", what, start)
+    return metrics

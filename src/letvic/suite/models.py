@@ -1,0 +1,67 @@
+"""The models of the suite, as a plain list (no registry): which checkpoint, which table, how to train.
+
+Checkpoints are ``<assets>/<name>.safetensors`` with ``name`` = ``<model>_<preset>[_<variant>]``:
+
+- latency suite (Table I): ``letvic_small``, ``letv_small``, ``pointpillars_small_{vehicle,early,
+  intermediate,late}`` (PointPillars + AB3DMOT per fusion mode);
+- CEC suite (Table III): ``letvic_small_cec_{none,global,per_query,predicted}`` (``model.encoder.cec``);
+- sparse suite (Table II): ``letvic_small_sparse``, ``letv_small_sparse``, trained on the ``sparse``
+  preset's train split (the paper trains separately on V2X-Sim).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from letvic.errors import ConfigError
+from letvic.suite.config import ASSETS, DataKind, ModelEntry, ModelKind, Suite
+
+CEC_MODES: tuple[str, ...] = ("none", "global", "per_query", "predicted")
+FUSION_MODES: tuple[str, ...] = ("vehicle", "early", "intermediate", "late")
+_LETV = ("model.use_infrastructure=false",)
+
+
+def model_entries(preset: str = "small", assets: Path = ASSETS) -> list[ModelEntry]:
+    """Every model of the suite in table order (see the module docstring for names)."""
+    a = Path(assets)
+
+    def ckpt(name: str) -> Path:
+        return a / f"{name}.safetensors"
+
+    entries = [
+        ModelEntry(f"letvic_{preset}", "LET-VIC", ModelKind.LETVIC, Suite.LATENCY, ckpt(f"letvic_{preset}"), preset),
+        ModelEntry(f"letv_{preset}", "LET-V", ModelKind.LETVIC, Suite.LATENCY, ckpt(f"letv_{preset}"), preset, _LETV),
+    ]
+    for mode in FUSION_MODES:
+        name = f"pointpillars_{preset}_{mode}"
+        entries.append(ModelEntry(name, f"PointPillars ({mode}) + AB3DMOT", ModelKind.POINTPILLARS, Suite.LATENCY,
+                                  ckpt(name), preset, ("architecture=pointpillars", f"pointpillars.fusion={mode}"),
+                                  fusion=mode))
+    for mode in CEC_MODES:
+        name = f"letvic_{preset}_cec_{mode}"
+        entries.append(ModelEntry(name, f"LET-VIC (CEC {mode})", ModelKind.LETVIC, Suite.CEC, ckpt(name), preset,
+                                  (f"model.encoder.cec={mode}",)))
+    entries += [
+        ModelEntry(f"letv_{preset}_sparse", "LET-V", ModelKind.LETVIC, Suite.SPARSE, ckpt(f"letv_{preset}_sparse"),
+                   preset, _LETV, DataKind.SPARSE),
+        ModelEntry(f"letvic_{preset}_sparse", "LET-VIC", ModelKind.LETVIC, Suite.SPARSE,
+                   ckpt(f"letvic_{preset}_sparse"), preset, (), DataKind.SPARSE),
+    ]
+    return entries
+
+
+def select_entries(entries: list[ModelEntry], suites: tuple[Suite, ...], names: tuple[str, ...] = ()) -> list[ModelEntry]:
+    """The entries of ``suites``, restricted to ``names`` (model names or display names) when given.
+
+    Raises:
+        ConfigError: a name that matches no entry (the message lists the valid names).
+    """
+    chosen = [e for e in entries if e.suite in suites]
+    if not names:
+        return chosen
+    wanted = {n.strip() for n in names if n.strip()}
+    known = {e.name for e in entries} | {e.display for e in entries}
+    unknown = sorted(wanted - known)
+    if unknown:
+        raise ConfigError(f"--models: unknown {unknown}; expected some of {sorted(e.name for e in entries)}")
+    return [e for e in chosen if e.name in wanted or e.display in wanted]

@@ -1,0 +1,161 @@
+"""Markdown tables of the suite (results.md): Table I (latency), III (CEC), II (sparse), cost, checkpoints.
+
+Rows without metrics keep their place and say why ("not available (run with --train)"). In the CEC
+table, "recovered" is :func:`letvic.suite.rows.recovered_share` with ``none`` = the CEC-none model on
+the data with calibration error and ``upper`` = the same model on the same scenes without error, at
+the same latency.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from letvic.suite.rows import CostRow, ResultRow, find_row, recovered_share
+
+CEC_NONE = "none"
+
+
+def fmt(value, digits: int = 3) -> str:
+    """A table cell: "-" for None / NaN, integers without decimals, floats at ``digits``."""
+    if value is None or (isinstance(value, float) and value != value):
+        return "-"
+    if isinstance(value, int) or (isinstance(value, float) and digits == 0):
+        return f"{value:.0f}"
+    return f"{value:.{digits}f}"
+
+
+def _table(header: Sequence[str], body: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(cells) + " |" for cells in body]
+    return lines
+
+
+def _models(rows: list[ResultRow]) -> list[tuple[str, str]]:
+    return list(dict.fromkeys((r.model, r.display) for r in rows))
+
+
+def summary_table(rows: list[ResultRow], latencies: Sequence[int], dataset: str) -> list[str]:
+    """Paper style: one row per model, one "mAP / AMOTA / AMOTP" cell (mean over classes) per latency."""
+    body = []
+    for model, display in _models([r for r in rows if r.dataset == dataset]):
+        cells = [display]
+        for ms in latencies:
+            r = next((x for x in rows if x.model == model and x.dataset == dataset and x.latency_ms == ms), None)
+            if r is None:
+                cells.append("-")
+            elif not r.ok:
+                cells.append(r.status)
+            else:
+                cells.append(f"{fmt(r.mAP)} / {fmt(r.AMOTA)} / {fmt(r.AMOTP)}")
+        body.append(cells)
+    return _table(["model"] + [f"{ms} ms mAP / AMOTA / AMOTP" for ms in latencies], body)
+
+
+def detail_table(rows: list[ResultRow], dataset: str) -> list[str]:
+    """Every metric, one row per model and latency."""
+    body = []
+    for r in rows:
+        if r.dataset != dataset:
+            continue
+        if not r.ok:
+            body.append([r.display, str(r.latency_ms), r.status] + ["-"] * 9)
+            continue
+        body.append([r.display, str(r.latency_ms), "ok", fmt(r.mAP), fmt(r.mAP_car), fmt(r.AMOTA), fmt(r.AMOTA_car),
+                     fmt(r.AMOTP), fmt(r.AMOTP_car), fmt(r.MOTA), fmt(r.IDS, 0), fmt(r.ms_per_frame, 1)])
+    return _table(["model", "latency ms", "status", "mAP", "mAP car", "AMOTA", "AMOTA car", "AMOTP", "AMOTP car",
+                   "MOTA", "IDS", "ms/frame"], body)
+
+
+def cec_table(rows: list[ResultRow], latencies: Sequence[int], none_model: str) -> list[str]:
+    """Per CEC mode and latency: mAP and AMOTA with / without calibration error, and the recovered share."""
+    body = []
+    for model, display in _models([r for r in rows if r.suite == "cec"]):
+        for ms in latencies:
+            err = find_row(rows, "cec", model, "main", ms)
+            clean = find_row(rows, "cec", model, "clean", ms)
+            base = find_row(rows, "cec", none_model, "main", ms)
+            upper = find_row(rows, "cec", none_model, "clean", ms)
+            if err is None or not err.ok:
+                body.append([display, str(ms), err.status if err else "-"] + ["-"] * 6)
+                continue
+
+            def val(r, m):
+                return getattr(r, m) if r is not None and r.ok else None
+
+            body.append([display, str(ms), "ok", fmt(err.mAP), fmt(val(clean, "mAP")),
+                         fmt(recovered_share(err.mAP, val(base, "mAP"), val(upper, "mAP")), 2),
+                         fmt(err.AMOTA), fmt(val(clean, "AMOTA")),
+                         fmt(recovered_share(err.AMOTA, val(base, "AMOTA"), val(upper, "AMOTA")), 2)])
+    return _table(["model", "latency ms", "status", "mAP (calib. error)", "mAP (no error)", "recovered mAP",
+                   "AMOTA (calib. error)", "AMOTA (no error)", "recovered AMOTA"], body)
+
+
+def cost_table(costs: list[CostRow]) -> list[str]:
+    body = []
+    for c in costs:
+        if c.status != "ok":
+            body.append([c.display, c.status] + ["-"] * 7)
+            continue
+        body.append([c.display, "ok", f"{c.parameters / 1e6:.2f} M" if c.parameters is not None else "-",
+                     f"{c.macs / 1e9:.2f} G" if c.macs is not None else "-", fmt(c.ms_per_frame, 1),
+                     fmt(c.peak_memory_mb, 0), _kib(c.sent_bytes_fp32), _kib(c.sent_bytes_fp16),
+                     _kib(c.raw_points_bytes), ])
+    return _table(["model", "status", "parameters", "MACs / frame", "ms / frame", "peak memory MiB",
+                   "sent KiB fp32", "sent KiB fp16", "raw inf. points KiB"], body)
+
+
+def _kib(v) -> str:
+    return "-" if v is None else f"{v / 1024:.1f}"
+
+
+def checkpoint_table(checkpoints: dict[str, dict], displays: dict[str, str]) -> list[str]:
+    body = [[displays.get(name, name), name, c["status"], c["source"] or "-", fmt(c["steps"], 0),
+             fmt(c["budget_s"] / 60.0 if c["budget_s"] is not None else None, 0), c["hardware"] or "-",
+             (c["sha256"] or "-")[:12]] for name, c in checkpoints.items()]
+    return _table(["model", "checkpoint", "status", "source", "steps", "budget min", "trained on", "sha256"], body)
+
+
+def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: dict[str, dict],
+                    latencies: Sequence[int], header: dict[str, str], plots: dict[str, Path], visual: list[Path],
+                    gif: Path | None, out_dir: Path, cec_none_model: str) -> str:
+    """The whole results.md (links relative to ``out_dir``)."""
+    def rel(p: Path) -> str:
+        try:
+            return str(Path(p).resolve().relative_to(Path(out_dir).resolve()))
+        except ValueError:
+            return str(p)
+
+    lines = ["# letvic benchmark results", ""]
+    lines += [f"- {k}: {v}" for k, v in header.items()]
+    suites = list(dict.fromkeys(r.suite for r in rows))
+    titles = {"latency": "Table I - latency (main data)", "cec": "Table III - calibration error compensation",
+              "sparse": "Table II - sparse cooperation (sparse preset)"}
+    for suite in suites:
+        rs = [r for r in rows if r.suite == suite]
+        lines += ["", f"## {titles.get(suite, suite)}", ""]
+        if suite == "cec":
+            lines += cec_table(rows, latencies, cec_none_model)
+            lines += ["", "recovered = (mode - none) / (none without error - none), at the same latency; "
+                      "'-' where the error costs nothing or a row is missing.", ""]
+            lines += ["### with calibration error", ""] + detail_table(rs, "main")
+            lines += ["", "### same scenes without calibration error", ""] + detail_table(rs, "clean")
+        else:
+            dataset = "sparse" if suite == "sparse" else "main"
+            lines += summary_table(rs, latencies, dataset) + [""] + detail_table(rs, dataset)
+        if suite in plots:
+            lines += ["", f"![{suite} metrics vs latency]({rel(plots[suite])})"]
+    if costs:
+        lines += ["", "## Cost per frame", ""] + cost_table(costs)
+        sent = {c.what_is_sent for c in costs if c.what_is_sent}
+        if sent:
+            lines += ["", "sent = " + "; ".join(sorted(sent)) + "."]
+    if checkpoints:
+        displays = {r.model: r.display for r in rows}
+        lines += ["", "## Checkpoints", ""] + checkpoint_table(checkpoints, displays)
+    if visual:
+        lines += ["", "## Visual comparison", ""]
+        if gif is not None:
+            lines += [f"![tracks]({rel(gif)})", ""]
+        lines += [f"- [{Path(p).stem}]({rel(p)})" for p in visual]
+    return "\n".join(lines) + "\n"

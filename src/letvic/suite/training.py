@@ -1,0 +1,156 @@
+"""A model's checkpoint for the suite: the shipped one, a finished suite run, or trained now.
+
+Order: ``entry.checkpoint`` (shipped, ``src/letvic/assets/models``) if it exists; else
+``out/train/<name>/final.safetensors`` of an earlier suite run; else, with ``--train``, train it
+with :func:`letvic.engine.trainer.train` under the per-model time budget into ``out/train/<name>/``
+(resuming when that run folder holds a ``last`` checkpoint); else the model is "not available
+(run with --train)" - a row in the tables, never a crash. The trained checkpoint is not copied into
+the package: copy ``final.safetensors`` to ``<assets>/<name>.safetensors`` to ship it.
+
+What produced a checkpoint (steps, budget, hardware) is read from its metadata and the run folder
+where present and reported with every row.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from letvic.errors import LetvicError
+from letvic.suite.cache import StageLog, file_sha256
+from letvic.suite.config import DataKind, ModelEntry, ModelKind, SuiteConfig
+from letvic.suite.datasets import SuiteDataset
+
+NOT_AVAILABLE = "not available (run with --train)"
+TRAIN_RECORD = "suite_train.json"
+
+
+@dataclass(frozen=True)
+class CheckpointInfo:
+    """Where a model's weights are and what produced them.
+
+    Attributes:
+        path: the weights (None when not available). sha256: of that file ("" when none).
+        source: "shipped", "trained" (a suite run folder) or "" (none).
+        status: "" when available, else why not (shown in the tables).
+        steps: optimiser steps from the checkpoint metadata (None: unknown).
+        budget_s: training time budget (seconds) from the run folder / metadata (None: unknown).
+        hardware: what trained it, where recorded ("" unknown).
+    """
+
+    path: Path | None
+    sha256: str = ""
+    source: str = ""
+    status: str = ""
+    steps: int | None = None
+    budget_s: float | None = None
+    hardware: str = ""
+
+    @property
+    def available(self) -> bool:
+        return self.path is not None and not self.status
+
+    def to_json(self) -> dict:
+        return {"path": str(self.path) if self.path else None, "sha256": self.sha256, "source": self.source,
+                "status": self.status or "ok", "steps": self.steps, "budget_s": self.budget_s,
+                "hardware": self.hardware}
+
+
+def hardware_name(device: str = "auto") -> str:
+    """"CPU <model> (<n> threads)" or the CUDA device name."""
+    import torch
+
+    from letvic.engine.distributed import pick_device
+
+    dev = pick_device(device)
+    if dev.type == "cuda":
+        return f"GPU {torch.cuda.get_device_name(dev)}"
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"CPU {model} ({torch.get_num_threads()} threads)"
+
+
+def checkpoint_metadata(path: Path) -> dict:
+    """The letvic metadata of a safetensors checkpoint without reading its tensors ({} if unreadable)."""
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            return json.loads((f.metadata() or {}).get("letvic", "{}"))
+    except Exception:  # noqa: BLE001 - any unreadable file is reported by the loader later
+        return {}
+
+
+def _info(path: Path, source: str, run_dir: Path | None) -> CheckpointInfo:
+    meta = checkpoint_metadata(path)
+    budget = meta.get("time_budget_s")
+    hardware = str(meta.get("hardware", ""))
+    if run_dir is not None:
+        cfg_file, record = run_dir / "config.json", run_dir / TRAIN_RECORD
+        if cfg_file.is_file():
+            budget = json.loads(cfg_file.read_text()).get("time_budget_s", budget)
+        if record.is_file():
+            hardware = json.loads(record.read_text()).get("hardware", hardware)
+    steps = meta.get("step")
+    return CheckpointInfo(path, file_sha256(path), source, "", int(steps) if steps is not None else None,
+                          float(budget) if budget is not None else None, hardware)
+
+
+def pipeline_missing() -> str:
+    """"" when the PointPillars pipeline (``letvic.baselines.pipeline``) imports, else the reason."""
+    try:
+        from letvic.baselines.pipeline import detect_and_track, load_detector  # noqa: F401
+    except ImportError as exc:
+        return f"not available (PointPillars pipeline missing: {exc})"
+    return ""
+
+
+def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataKind, SuiteDataset],
+                       log: StageLog) -> CheckpointInfo:
+    """The checkpoint of ``entry`` (see the module docstring); trains it when ``cfg.train`` asks."""
+    if entry.kind is ModelKind.POINTPILLARS and (why := pipeline_missing()):
+        return CheckpointInfo(None, status=why)
+    if entry.checkpoint.is_file():
+        return _info(entry.checkpoint, "shipped", None)
+    run_dir = cfg.out / "train" / entry.name
+    final = run_dir / "final.safetensors"
+    if final.is_file():
+        log.cached("train", entry.name)
+        return _info(final, "trained", run_dir)
+    if not cfg.train:
+        return CheckpointInfo(None, status=NOT_AVAILABLE)
+    data = datasets.get(entry.train_data)
+    if data is None or not data.available:
+        return CheckpointInfo(None, status=f"not available (no {entry.train_data.value} training data)")
+    from letvic.engine.trainer import train
+
+    try:
+        tcfg = entry.train_config(cfg.train_overrides, 60.0 * cfg.budget_min, cfg.threads, cfg.device)
+    except LetvicError as exc:
+        return CheckpointInfo(None, status=f"not available (cannot configure training: {exc})")
+    resume = (run_dir / "config.json").is_file() and (run_dir / "last.safetensors").is_file()
+    start = time.perf_counter()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        result = train(data.root, run_dir, tcfg, resume=resume, progress=cfg.progress)
+    except LetvicError as exc:
+        log.ran("train", f"{entry.name} failed: {exc}", start)
+        return CheckpointInfo(None, status=f"not available (training failed: {exc})")
+    log.ran("train", f"{entry.name} ({'resumed, ' if resume else ''}{result.steps} steps)", start)
+    record = json.loads((run_dir / TRAIN_RECORD).read_text()) if (run_dir / TRAIN_RECORD).is_file() else {}
+    record.setdefault("hardware", hardware_name(cfg.device))
+    record["seconds"] = float(record.get("seconds", 0.0)) + (time.perf_counter() - start)
+    (run_dir / TRAIN_RECORD).write_text(json.dumps(record, indent=2))
+    if not result.final_weights.is_file():
+        return CheckpointInfo(None, status=f"not available (training stopped at step {result.steps}; "
+                                            "re-run with --train to resume)")
+    return _info(result.final_weights, "trained", run_dir)
