@@ -95,7 +95,7 @@ def main() -> None:
     # training
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=2e-4, weight_decay=0.01)
-    matcher = ClipMatcher(cfg.loss, cfg.num_classes)
+    matcher = ClipMatcher(cfg.loss, cfg.num_classes, cfg.encoder)
     clip = frames[: args.clip_len]
     steps = []
     if device.type == "cuda":

@@ -52,7 +52,7 @@ def main() -> None:
     torch.manual_seed(0)
     model = LETVIC(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=0.0)
-    matcher = ClipMatcher(cfg.loss, cfg.num_classes)
+    matcher = ClipMatcher(cfg.loss, cfg.num_classes, cfg.encoder)
     t0 = time.time()
     for it in range(args.iters):
         model.train()

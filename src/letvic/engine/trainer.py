@@ -129,7 +129,7 @@ class ClipForward(nn.Module):
     def __init__(self, model: LETVIC) -> None:
         super().__init__()
         self.model = model
-        self.matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
+        self.matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes, model.cfg.encoder)
 
     def forward(self, clip) -> tuple[torch.Tensor, dict[str, float]]:
         self.matcher.start_clip()
@@ -138,6 +138,7 @@ class ClipForward(nn.Module):
             state = self.model.step(frame, state, self.matcher).state
         loss = self.matcher.clip_loss()
         stats = {"loss_cls": float(loss.cls.sum().detach()), "loss_box": float(loss.box.sum().detach()),
+                 "loss_heatmap": loss.heatmap,
                  "num_gt": float(sum(f.num_gt for f in loss.frames))}
         return loss.total, stats
 

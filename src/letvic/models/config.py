@@ -32,6 +32,18 @@ class CECMode(enum.Enum):
     PREDICTED = "predicted"
 
 
+class QueryInit(enum.Enum):
+    """Where the decoder's detect queries come from.
+
+    LEARNED: a learned embedding table (content, position) and a Linear for the reference points -
+    the paper's / UniAD's design. BEV_HEATMAP: the top local maxima of a BEV centre heatmap
+    (TransFusion-style, :mod:`letvic.models.heatmap`) - converges in far fewer steps; the CPU presets' choice.
+    """
+
+    LEARNED = "learned"
+    BEV_HEATMAP = "bev_heatmap"
+
+
 @dataclass(frozen=True)
 class PillarConfig:
     """Pillarisation and the pillar feature net of one side.
@@ -45,6 +57,8 @@ class PillarConfig:
         out_channels: pillar feature width (the scatter canvas channels).
         legacy_decoration: reproduce mmdet3d's legacy decoration, which overwrites absolute x, y
             with the pillar-centre offsets (off by default: a quirk, not a design).
+        bn_momentum: BatchNorm1d momentum of the pillar net (released: 0.01; with it the running
+            statistics lag ~100 steps behind the weights, which short CPU runs cannot afford).
     """
 
     point_cloud_range: tuple[float, float, float, float, float, float] = VEHICLE_RANGE
@@ -55,6 +69,7 @@ class PillarConfig:
     in_features: int = 4
     out_channels: int = 64
     legacy_decoration: bool = False
+    bn_momentum: float = 0.01
 
     @property
     def grid(self) -> BEVGrid:
@@ -64,13 +79,17 @@ class PillarConfig:
 
 @dataclass(frozen=True)
 class TrunkConfig:
-    """Shared 2-D trunk: SECOND backbone + FPN neck with extra stride-2 levels (one set of weights)."""
+    """Shared 2-D trunk: SECOND backbone + FPN neck with extra stride-2 levels (one set of weights).
+
+    ``bn_momentum``: BatchNorm2d momentum (released: 0.01; see :class:`PillarConfig`).
+    """
 
     stage_channels: tuple[int, ...] = (64, 128, 256)
     stage_strides: tuple[int, ...] = (2, 2, 2)
     stage_layers: tuple[int, ...] = (3, 5, 5)
     fpn_channels: int = 256
     extra_levels: int = 1
+    bn_momentum: float = 0.01
 
     @property
     def num_levels(self) -> int:
@@ -119,8 +138,12 @@ class BEVEncoderConfig:
 
 @dataclass(frozen=True)
 class DecoderConfig:
-    """Track-query decoder (self-attention + deformable cross-attention into the BEV + FFN)."""
+    """Track-query decoder (self-attention + deformable cross-attention into the BEV + FFN).
 
+    ``query_init`` picks how the ``num_queries`` detect queries are made (:class:`QueryInit`).
+    """
+
+    query_init: QueryInit = QueryInit.LEARNED
     num_queries: int = 900
     num_layers: int = 6
     num_heads: int = 8
@@ -146,7 +169,9 @@ class TrackingConfig:
 
 @dataclass(frozen=True)
 class LossConfig:
-    """ClipMatcher loss: focal classification + weighted L1 on the 10-value box code."""
+    """ClipMatcher loss: focal classification + weighted L1 on the 10-value box code, plus (with
+    ``QueryInit.BEV_HEATMAP`` only) ``heatmap_weight`` x the Gaussian focal loss of the BEV centre heatmap,
+    whose Gaussians have a radius of at least ``heatmap_min_radius`` BEV cells."""
 
     focal_gamma: float = 2.0
     focal_alpha: float = 0.25
@@ -155,6 +180,8 @@ class LossConfig:
     code_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.2, 0.2)
     match_cls_cost: float = 2.0
     match_box_cost: float = 0.25
+    heatmap_weight: float = 1.0
+    heatmap_min_radius: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -209,11 +236,12 @@ def paper() -> ModelConfig:
 def small() -> ModelConfig:
     """CPU-trainable preset (2 cores, <= 100 ms per frame); see docs/model.md for how it was chosen."""
     pillar = dict(pillar_size=(0.8, 0.8), max_points_per_pillar=32, max_pillars_train=6000, max_pillars_test=8000,
-                  out_channels=32)
+                  out_channels=32, bn_momentum=0.1)
     return ModelConfig(
         vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
         infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
-        trunk=TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=1),
+        trunk=TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=1,
+                          bn_momentum=0.1),
         encoder=BEVEncoderConfig(bev_shape=(40, 40), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
                                  tsa_points=4, cross_points=4, height_anchors=2),
         decoder=DecoderConfig(num_queries=150, num_layers=3, num_heads=4, ffn_dims=128),
@@ -223,11 +251,12 @@ def small() -> ModelConfig:
 def tiny() -> ModelConfig:
     """The smallest sensible model, for tests (seconds per step on a CPU)."""
     pillar = dict(pillar_size=(1.6, 1.6), max_points_per_pillar=16, max_pillars_train=2000, max_pillars_test=2000,
-                  out_channels=16)
+                  out_channels=16, bn_momentum=0.1)
     return ModelConfig(
         vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
         infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
-        trunk=TrunkConfig(stage_channels=(16, 32, 32), stage_layers=(1, 1, 1), fpn_channels=32, extra_levels=1),
+        trunk=TrunkConfig(stage_channels=(16, 32, 32), stage_layers=(1, 1, 1), fpn_channels=32, extra_levels=1,
+                          bn_momentum=0.1),
         encoder=BEVEncoderConfig(bev_shape=(32, 32), embed_dims=32, num_layers=1, num_heads=2, ffn_dims=64,
                                  tsa_points=2, cross_points=2, height_anchors=2, dropout=0.0),
         decoder=DecoderConfig(num_queries=50, num_layers=2, num_heads=2, ffn_dims=64, num_points=2, dropout=0.0),

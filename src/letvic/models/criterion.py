@@ -6,11 +6,14 @@ Per frame:
    track id); once that object is absent from the frame's GT, its target is background.
 2. **Hungarian matching** (scipy ``linear_sum_assignment``) of the NEW (detect) queries to the GT
    objects no live track query holds, on the last decoder layer, with cost
-   ``match_cls_cost x focal cost + match_box_cost x L1`` on the first 8 box-code entries.
+   ``match_cls_cost x focal cost + match_box_cost x L1`` on the first 8 box-code entries (with
+   BEV-heatmap queries the centre entries of a query are its initial reference, its birth cell).
 3. **Loss** for every decoder layer with the same assignment: sigmoid focal loss over all queries and
    classes (gamma 2, alpha 0.25, x ``cls_weight``) + weighted L1 on the box code of matched queries
    (x ``box_weight``, ``code_weights``), each normalised by the number of GT boxes of the frame
    (averaged over processes with ``torch.distributed`` when it is initialised, min 1).
+4. With BEV-heatmap detect queries (``QueryInit.BEV_HEATMAP``): ``heatmap_weight`` x CenterNet's
+   Gaussian focal loss of the heatmap (:mod:`letvic.models.heatmap`), same normaliser.
 
 Losses are summed over layers and over the frames of a clip. Each frame's loss is returned with the
 assignment (``StepOutput.assignment.loss``); :meth:`ClipMatcher.clip_loss` (or
@@ -29,7 +32,8 @@ from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
 from letvic.models.box_coder import encode
-from letvic.models.config import LossConfig
+from letvic.models.config import BEVEncoderConfig, LossConfig
+from letvic.models.heatmap import gaussian_focal_loss, heatmap_targets
 from letvic.models.inputs import GroundTruth
 from letvic.models.query_interaction import bev_iou
 from letvic.models.track_state import IdentityAssignment, QueryCandidates
@@ -71,16 +75,19 @@ class FrameLoss:
     Attributes:
         cls: (L,) focal classification loss x cls_weight. box: (L,) L1 loss x box_weight.
         num_gt: GT boxes of the frame. num_matched: queries with an assigned object.
+        heatmap: () BEV heatmap loss x heatmap_weight (0 without BEV-heatmap queries).
     """
 
     cls: Tensor
     box: Tensor
     num_gt: int
     num_matched: int
+    heatmap: Tensor | None = None
 
     @property
     def total(self) -> Tensor:
-        return self.cls.sum() + self.box.sum()
+        total = self.cls.sum() + self.box.sum()
+        return total if self.heatmap is None else total + self.heatmap
 
 
 @dataclass
@@ -92,15 +99,27 @@ class ClipLoss:
     box: Tensor
     frames: list[FrameLoss] = field(default_factory=list)
 
+    @property
+    def heatmap(self) -> float:
+        """Summed heatmap loss of the clip (0.0 without BEV-heatmap queries), for logging."""
+        return float(sum(float(f.heatmap.detach()) for f in self.frames if f.heatmap is not None))
+
 
 class ClipMatcher:
-    """Training identity assigner + loss over a clip (see the module docstring)."""
+    """Training identity assigner + loss over a clip (see the module docstring).
 
-    def __init__(self, cfg: LossConfig, num_classes: int) -> None:
+    Args:
+        cfg: loss weights. num_classes: K.
+        encoder: the BEV encoder configuration (grid and shape of the heatmap); needed only when the
+            model's detect queries come from the BEV heatmap.
+    """
+
+    def __init__(self, cfg: LossConfig, num_classes: int, encoder: BEVEncoderConfig | None = None) -> None:
         if len(cfg.code_weights) != 10:
             raise ValueError(f"LossConfig.code_weights needs 10 values, got {len(cfg.code_weights)}")
         self.cfg = cfg
         self.num_classes = num_classes
+        self.encoder = encoder
         self.frames: list[FrameLoss] = []
         self._identity: dict[str, int] = {}
         self._anonymous = 0
@@ -143,6 +162,8 @@ class ClipMatcher:
             with torch.no_grad():
                 logits = candidates.class_logits[-1, new_q].float()
                 pred = candidates.box_codes[-1, new_q, :MATCH_CODE_ENTRIES].float()
+                if candidates.anchor_xy is not None:  # BEV-heatmap queries: centre cost from the birth cell
+                    pred = torch.cat([candidates.anchor_xy[new_q].float(), pred[:, 2:]], 1)
                 tgt = encode(gt.boxes[free])[:, :MATCH_CODE_ENTRIES]
                 cost = (cfg.match_cls_cost * focal_match_cost(logits, gt.labels[free], cfg.focal_gamma,
                                                               cfg.focal_alpha)
@@ -172,7 +193,15 @@ class ClipMatcher:
             box = cfg.box_weight * diff.sum(dim=(1, 2)) / num
         else:
             box = codes.sum(dim=(1, 2)) * 0.0
-        return FrameLoss(cls=cls, box=box, num_gt=len(gt), num_matched=int(matched.numel()))
+        heatmap = None
+        if candidates.heatmap_logits is not None:
+            if self.encoder is None:
+                raise ValueError("the model's detect queries come from the BEV heatmap: construct ClipMatcher "
+                                 "with encoder=model.cfg.encoder")
+            target = heatmap_targets(gt.boxes.float(), gt.labels, self.encoder.grid, self.encoder.bev_shape,
+                                     self.num_classes, cfg.heatmap_min_radius)
+            heatmap = cfg.heatmap_weight * gaussian_focal_loss(candidates.heatmap_logits, target) / num
+        return FrameLoss(cls=cls, box=box, num_gt=len(gt), num_matched=int(matched.numel()), heatmap=heatmap)
 
     def assign(self, candidates: QueryCandidates, gt: GroundTruth | None) -> IdentityAssignment:
         """Assign identities for one frame and record its loss (see the module docstring)."""
@@ -205,4 +234,8 @@ def sum_frame_losses(frames: list[FrameLoss]) -> ClipLoss:
         raise ValueError("sum_frame_losses: no frame losses")
     cls = torch.stack([f.cls for f in frames]).sum(0)
     box = torch.stack([f.box for f in frames]).sum(0)
-    return ClipLoss(total=cls.sum() + box.sum(), cls=cls, box=box, frames=list(frames))
+    total = cls.sum() + box.sum()
+    for f in frames:
+        if f.heatmap is not None:
+            total = total + f.heatmap
+    return ClipLoss(total=total, cls=cls, box=box, frames=list(frames))

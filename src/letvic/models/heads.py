@@ -3,7 +3,8 @@
 Classification: ``2 x [Linear, LayerNorm, ReLU] + Linear`` with the output bias set to the focal-loss
 prior 0.01. Regression: ``2 x [Linear, ReLU] + Linear`` to the 10-value box code
 (:mod:`letvic.models.box_coder`); its centre entries are offsets in inverse-sigmoid space that the
-decoder adds to the reference point.
+decoder adds to the reference point. The output layer starts at zero (Deformable DETR), so every
+layer's first prediction is its reference point.
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ class BoxHead(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(embed_dims, embed_dims), nn.ReLU(inplace=True),
                                  nn.Linear(embed_dims, embed_dims), nn.ReLU(inplace=True))
         self.out = nn.Linear(embed_dims, code_size)
+        # Deformable DETR's init for iterative refinement: every layer starts at its reference point
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.out(self.mlp(x))

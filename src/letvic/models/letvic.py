@@ -23,9 +23,10 @@ from letvic.data.objects import Detections, TrackedObjects
 from letvic.data.structures import CooperativeFrame
 from letvic.models.bev_encoder import BEVEncoder, SideFeatures
 from letvic.models.box_coder import decode, tensor_to_boxes
-from letvic.models.config import ModelConfig
-from letvic.models.decoder import TrackDecoder
+from letvic.models.config import ModelConfig, QueryInit
+from letvic.models.decoder import TrackDecoder, normalized_to_metric
 from letvic.models.heads import DetectionHeads
+from letvic.models.heatmap import BEVHeatmapQueries
 from letvic.models.inputs import GroundTruth, ModelInputs, prepare_inputs
 from letvic.models.pillars import PillarEncoder
 from letvic.models.query_interaction import QueryInteraction, advance_tracks
@@ -113,18 +114,22 @@ class LETVIC(nn.Module):
         self.infrastructure_pillars = PillarEncoder(cfg.infrastructure_pillars) if cfg.use_infrastructure else None
         self.trunk = BEVTrunk(cfg.trunk, cfg.vehicle_pillars.out_channels)
         self.encoder = BEVEncoder(cfg.encoder, cfg.trunk.num_levels)
-        self.query_embedding = nn.Embedding(cfg.decoder.num_queries, 2 * c)
-        self.reference_points = nn.Linear(c, 3)
+        self.query_embedding = self.reference_points = self.heatmap_queries = None
+        if cfg.decoder.query_init is QueryInit.LEARNED:
+            self.query_embedding = nn.Embedding(cfg.decoder.num_queries, 2 * c)
+            self.reference_points = nn.Linear(c, 3)
+            nn.init.xavier_uniform_(self.reference_points.weight)
+            nn.init.zeros_(self.reference_points.bias)
+        else:
+            self.heatmap_queries = BEVHeatmapQueries(c, cfg.num_classes, cfg.decoder.num_queries)
         self.decoder = TrackDecoder(cfg.decoder, c, self.grid)
         self.heads = DetectionHeads(c, cfg.num_classes, cfg.decoder.num_layers)
         self.query_interaction = QueryInteraction(c, cfg.decoder, cfg.tracking)
-        nn.init.xavier_uniform_(self.reference_points.weight)
-        nn.init.zeros_(self.reference_points.bias)
 
     # ----------------------------------------------------------------------------------------------
     @property
     def device(self) -> torch.device:
-        return self.query_embedding.weight.device
+        return next(self.trunk.parameters()).device
 
     def initial_state(self) -> TrackState:
         """The empty state to start a clip / sequence with."""
@@ -142,18 +147,27 @@ class LETVIC(nn.Module):
         return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
 
     def side_features(self, inputs: ModelInputs) -> list[SideFeatures]:
-        """Multi-level BEV features of each side present (vehicle first)."""
+        """Multi-level BEV features of each side present (vehicle first).
+
+        When both canvases have the same shape they go through the shared trunk as one batch of 2, so
+        that in training its BatchNorm normalises both sides with the same statistics - the mixture its
+        running statistics hold at inference (one side per batch would normalise each with its own
+        statistics in training and with the mixture at inference).
+        """
         eye = torch.eye(4, device=self.device)[None]
         zero = torch.zeros(1, device=self.device)
-        veh = SideFeatures(self.trunk(self.vehicle_pillars([inputs.vehicle_points])), self.vehicle_pillars.grid,
-                           eye, zero)
-        sides = [veh]
-        if self.infrastructure_pillars is not None and inputs.has_infrastructure:
-            inf = SideFeatures(self.trunk(self.infrastructure_pillars([inputs.infrastructure_points])),
-                               self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
-                               inputs.infrastructure_time_offset_s)
-            sides.append(inf)
-        return sides
+        veh_canvas = self.vehicle_pillars([inputs.vehicle_points])
+        if self.infrastructure_pillars is None or not inputs.has_infrastructure:
+            return [SideFeatures(self.trunk(veh_canvas), self.vehicle_pillars.grid, eye, zero)]
+        inf_canvas = self.infrastructure_pillars([inputs.infrastructure_points])
+        if veh_canvas.shape == inf_canvas.shape:
+            levels = self.trunk(torch.cat([veh_canvas, inf_canvas]))
+            veh_levels, inf_levels = [lv[:1] for lv in levels], [lv[1:] for lv in levels]
+        else:
+            veh_levels, inf_levels = self.trunk(veh_canvas), self.trunk(inf_canvas)
+        return [SideFeatures(veh_levels, self.vehicle_pillars.grid, eye, zero),
+                SideFeatures(inf_levels, self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
+                             inputs.infrastructure_time_offset_s)]
 
     def encode_bev(self, inputs: ModelInputs, state: TrackState) -> Tensor:
         """(1, H * W, C) BEV of this frame; the previous BEV (detached) is used when the state has one."""
@@ -163,16 +177,22 @@ class LETVIC(nn.Module):
         T_prev = inputs.T_prev_from_curr if use_prev else None
         return self.encoder(self.side_features(inputs), prev, T_prev)
 
-    def _queries(self, state: TrackState) -> tuple[Tensor, Tensor, Tensor]:
-        """content, pos (1, N, C) and references (1, N, 3) of [tracks..., detect queries...]."""
-        c = self.cfg.encoder.embed_dims
-        emb = self.query_embedding.weight
-        pos_d, content_d = emb[:, :c][None], emb[:, c:][None]
-        ref_d = torch.sigmoid(self.reference_points(pos_d))
+    def _queries(self, state: TrackState, bev: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """content, pos (1, N, C) and references (1, N, 3) of [tracks..., detect queries...], and the
+        (H * W, K) heatmap logits when the detect queries come from the BEV heatmap (else None)."""
+        heatmap = None
+        if self.heatmap_queries is not None:
+            init = self.heatmap_queries(bev, self.cfg.encoder.bev_shape)
+            content_d, pos_d, ref_d, heatmap = init.content, init.pos, init.reference, init.logits
+        else:
+            c = self.cfg.encoder.embed_dims
+            emb = self.query_embedding.weight
+            pos_d, content_d = emb[:, :c][None], emb[:, c:][None]
+            ref_d = torch.sigmoid(self.reference_points(pos_d))
         content = torch.cat([state.content.to(content_d.dtype), content_d], 1)
         pos = torch.cat([state.pos.to(pos_d.dtype), pos_d], 1)
         ref = torch.cat([state.reference.to(ref_d.dtype), ref_d], 1)
-        return content, pos, ref
+        return content, pos, ref, heatmap
 
     # ----------------------------------------------------------------------------------------------
     def step(self, frame: CooperativeFrame | ModelInputs, state: TrackState, assigner: IdentityAssigner) -> StepOutput:
@@ -192,7 +212,7 @@ class LETVIC(nn.Module):
         n_track = len(state)
         with self._autocast():
             bev = self.encode_bev(inputs, state)
-            content, pos, ref = self._queries(state)
+            content, pos, ref, heatmap = self._queries(state, bev)
             bev_shape = self.cfg.encoder.bev_shape
             dec = self.decoder(content, pos, ref, bev, bev_shape, self.heads)
         logits = dec.class_logits[:, 0].float()
@@ -209,7 +229,10 @@ class LETVIC(nn.Module):
         boxes = decode(codes[-1])
         candidates = QueryCandidates(is_track=is_track, ids=ids, miss_counts=misses, class_logits=logits,
                                      box_codes=codes, scores=scores, labels=labels, boxes=boxes,
-                                     next_id=state.next_id)
+                                     next_id=state.next_id,
+                                     heatmap_logits=None if heatmap is None else heatmap.float(),
+                                     anchor_xy=None if heatmap is None else
+                                     normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2])
 
         # ---- the one place where training and inference differ: who assigns identities ----
         assignment = assigner.assign(candidates, inputs.gt)

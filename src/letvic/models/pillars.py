@@ -64,7 +64,7 @@ class PillarEncoder(nn.Module):
         self.cfg = cfg
         self.grid = cfg.grid
         self.linear = nn.Linear(cfg.in_features + 5, cfg.out_channels, bias=False)
-        self.norm = nn.BatchNorm1d(cfg.out_channels, eps=1e-3, momentum=0.01)
+        self.norm = nn.BatchNorm1d(cfg.out_channels, eps=1e-3, momentum=cfg.bn_momentum)
 
     @property
     def max_pillars(self) -> int:

@@ -131,6 +131,11 @@ class QueryCandidates:
         labels: (N,) long argmax class of the last layer.
         boxes: (N, 9) decoded box tensor of the last layer (vehicle frame, metres).
         next_id: the next fresh track id.
+        heatmap_logits: (H * W, K) BEV centre-heatmap logits when the detect queries come from it
+            (``QueryInit.BEV_HEATMAP``), else None.
+        anchor_xy: (N, 2) metric (x, y) of each query's initial reference with BEV-heatmap queries
+            (else None): the matcher's centre cost then uses it instead of the predicted centre, so the
+            query born at an object's cell is the one assigned to it (a stable, anchor-like assignment).
     """
 
     is_track: Tensor
@@ -142,6 +147,8 @@ class QueryCandidates:
     labels: Tensor
     boxes: Tensor
     next_id: int
+    heatmap_logits: Tensor | None = None
+    anchor_xy: Tensor | None = None
 
     def __len__(self) -> int:
         return self.is_track.shape[0]

@@ -1,8 +1,8 @@
 """Shared 2-D trunk: SECOND backbone + FPN neck with extra stride-2 levels (one set of weights for both sides).
 
 SECOND: ``len(stage_channels)`` stages; stage ``i`` = Conv3x3(stride ``stage_strides[i]``) + BN + ReLU,
-then ``stage_layers[i]`` x (Conv3x3 + BN + ReLU); convs without bias, BN eps 1e-3 / momentum 0.01 (the
-released values). FPN (mmdet's, not SECONDFPN): 1x1 lateral convs to ``fpn_channels``, top-down
+then ``stage_layers[i]`` x (Conv3x3 + BN + ReLU); convs without bias, BN eps 1e-3 / momentum
+``bn_momentum`` (released: 0.01). FPN (mmdet's, not SECONDFPN): 1x1 lateral convs to ``fpn_channels``, top-down
 nearest upsampling and addition, a 3x3 output conv per level, then ``extra_levels`` stride-2 3x3
 convs on the last output ("on_output"). Paper preset: canvas 512^2 x 64 -> 4 levels of 256 channels at
 256^2, 128^2, 64^2, 32^2 cells (SECOND 4.21 M + FPN 2.48 M parameters).
@@ -16,9 +16,9 @@ from torch import Tensor, nn
 from letvic.models.config import TrunkConfig
 
 
-def _conv_bn_relu(cin: int, cout: int, stride: int) -> list[nn.Module]:
+def _conv_bn_relu(cin: int, cout: int, stride: int, momentum: float) -> list[nn.Module]:
     return [nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False),
-            nn.BatchNorm2d(cout, eps=1e-3, momentum=0.01), nn.ReLU(inplace=True)]
+            nn.BatchNorm2d(cout, eps=1e-3, momentum=momentum), nn.ReLU(inplace=True)]
 
 
 class SECOND(nn.Module):
@@ -32,9 +32,9 @@ class SECOND(nn.Module):
         stages = []
         cin = in_channels
         for cout, stride, layers in zip(cfg.stage_channels, cfg.stage_strides, cfg.stage_layers):
-            mods = _conv_bn_relu(cin, cout, stride)
+            mods = _conv_bn_relu(cin, cout, stride, cfg.bn_momentum)
             for _ in range(layers):
-                mods += _conv_bn_relu(cout, cout, 1)
+                mods += _conv_bn_relu(cout, cout, 1, cfg.bn_momentum)
             stages.append(nn.Sequential(*mods))
             cin = cout
         self.stages = nn.ModuleList(stages)
