@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     p.add_argument("--models", default="", help="comma list of model names (letvic_small, ...) to restrict to")
     p.add_argument("--preset", default="small", help="model preset of the suite's checkpoints (default small)")
+    p.add_argument("--assets", default=None,
+                   help="folder of the shipped checkpoints (default: the package's assets/models)")
     p.add_argument("--visual-frames", type=int, default=8, help="frames in the visual comparison (0: none)")
     p.add_argument("--no-progress", action="store_true")
 
@@ -39,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from letvic.suite.config import Suite, SuiteConfig, parse_latencies
+    from letvic.suite.config import ASSETS, Suite, SuiteConfig, parse_latencies
     from letvic.suite.runner import run_benchmark
 
     def path(v):
@@ -50,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
                       budget_min=args.budget_min, device=args.device, threads=args.threads,
                       models=tuple(m.strip() for m in args.models.split(",") if m.strip()),
                       clean_data=path(args.clean_data), sparse_data=path(args.sparse_data), preset=args.preset,
-                      visual_frames=args.visual_frames, progress=not args.no_progress)
+                      visual_frames=args.visual_frames, assets=path(args.assets) or ASSETS,
+                      progress=not args.no_progress)
     report = run_benchmark(cfg)
     ran = len(report.log.ran_stages())
     ok = sum(r.ok for r in report.rows)

@@ -69,7 +69,8 @@ class ModelEntry:
         kind: how it is run.
         suite: the suite whose table it belongs to.
         checkpoint: the shipped weights (``src/letvic/assets/models/<name>.safetensors``).
-        train_preset: the ``TrainConfig.for_preset`` preset used when ``--train`` trains it.
+        train_preset: the preset ``--train`` trains it from (``TrainConfig.for_preset``, or
+            ``TrainConfig.for_pointpillars`` with ``fusion`` for PointPillars).
         train_overrides: ``--set`` overrides on top of the preset ("model.use_infrastructure=false").
         train_data: the dataset whose train split it is trained on.
         fusion: PointPillars fusion mode ("vehicle", "early", "intermediate", "late"); "" for LET-VIC.
@@ -95,7 +96,11 @@ class ModelEntry:
         """
         from letvic.engine.trainer import TrainConfig
 
-        cfg = TrainConfig.for_preset(self.train_preset, list(self.train_overrides) + list(extra_overrides))
+        overrides = list(self.train_overrides) + list(extra_overrides)
+        if self.kind is ModelKind.POINTPILLARS:
+            cfg = TrainConfig.for_pointpillars(self.train_preset, self.fusion, overrides)
+        else:
+            cfg = TrainConfig.for_preset(self.train_preset, overrides)
         return replace(cfg, time_budget_s=float(time_budget_s), threads=int(threads), device=device)
 
 

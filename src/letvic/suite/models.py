@@ -35,8 +35,7 @@ def model_entries(preset: str = "small", assets: Path = ASSETS) -> list[ModelEnt
     for mode in FUSION_MODES:
         name = f"pointpillars_{preset}_{mode}"
         entries.append(ModelEntry(name, f"PointPillars ({mode}) + AB3DMOT", ModelKind.POINTPILLARS, Suite.LATENCY,
-                                  ckpt(name), preset, ("architecture=pointpillars", f"pointpillars.fusion={mode}"),
-                                  fusion=mode))
+                                  ckpt(name), preset, fusion=mode))
     for mode in CEC_MODES:
         name = f"letvic_{preset}_cec_{mode}"
         entries.append(ModelEntry(name, f"LET-VIC (CEC {mode})", ModelKind.LETVIC, Suite.CEC, ckpt(name), preset,

@@ -1,0 +1,30 @@
+"""``letvic benchmark`` through the CLI: no checkpoints -> "not available" rows, exit 0; bad flags named."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from letvic.cli import main
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
+
+
+def test_benchmark_without_checkpoints(tmp_path, capsys):
+    out = tmp_path / "bench"
+    rc = main(["benchmark", "--data", str(FIXTURE), "--suite", "latency", "--latencies", "0,100", "--out", str(out),
+               "--assets", str(tmp_path / "none"), "--preset", "tiny", "--no-progress"])
+    assert rc == 0
+    data = json.loads((out / "results.json").read_text())
+    assert len(data["rows"]) == 6 * 2 and {r["status"] for r in data["rows"]} == {"not available (run with --train)"}
+    assert data["latencies_ms"] == [0, 100] and data["suites"] == ["latency"]
+    assert "not available (run with --train)" in (out / "results.md").read_text()
+    assert "0/12 rows with metrics" in capsys.readouterr().out
+
+
+def test_benchmark_bad_flags(tmp_path, capsys):
+    assert main(["benchmark", "--suite", "tables", "--out", str(tmp_path)]) == 1
+    assert "'tables' is not one of" in capsys.readouterr().err
+    assert main(["benchmark", "--latencies", "0,abc", "--out", str(tmp_path)]) == 1
+    assert main(["benchmark", "--models", "letvic_huge", "--data", str(FIXTURE), "--out", str(tmp_path)]) == 1
+    assert "letvic_huge" in capsys.readouterr().err

@@ -1,0 +1,36 @@
+"""The CEC upper bound's data: the same scenes without calibration error must have the same GT."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from letvic.data.spd_reader import SPDDataset
+from letvic.suite.cache import StageLog
+from letvic.suite.config import DataKind
+from letvic.suite.datasets import checked_same_ground_truth, same_ground_truth, simulated_dataset
+
+from .conftest import tiny_sim
+
+
+def test_zero_error_copy_has_the_same_gt_and_a_different_calibration(tmp_path):
+    sim = tiny_sim("benchmark", 0.3)
+    log = StageLog(quiet=True)
+    main = simulated_dataset(DataKind.MAIN, tmp_path / "main", sim, log, progress=False)
+    clean = simulated_dataset(DataKind.CLEAN, tmp_path / "clean", sim.replace(calib_error_m=0.0, calib_error_deg=0.0),
+                              log, progress=False)
+    other = simulated_dataset(DataKind.MAIN, tmp_path / "other", sim.replace(seed=5), log, progress=False)
+    assert main.key != clean.key
+    assert same_ground_truth(main.root, clean.root, "val") == (True, "")
+    a, b = SPDDataset(main.root, split="val")[0], SPDDataset(clean.root, split="val")[0]
+    assert not np.allclose(a.T_veh_from_inf, b.T_veh_from_inf, atol=1e-3)  # only the calibration differs
+    assert np.array_equal(a.infrastructure.points, b.infrastructure.points)
+    identical, why = same_ground_truth(main.root, other.root, "val")
+    assert not identical and why
+
+    assert checked_same_ground_truth(main, clean, "val", tmp_path, log) == (True, "")
+    cached = StageLog(quiet=True)
+    assert checked_same_ground_truth(main, clean, "val", tmp_path, cached) == (True, "")
+    assert cached.records[0].cached
+    # re-simulating the same config is cached; another config replaces the folder
+    assert simulated_dataset(DataKind.MAIN, tmp_path / "main", sim, cached, progress=False).key == main.key
+    assert cached.records[-1].cached

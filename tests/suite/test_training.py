@@ -1,0 +1,43 @@
+"""Checkpoint resolution: shipped, finished run, resumed run, not available."""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+from letvic.engine.trainer import train
+from letvic.suite.cache import StageLog
+from letvic.suite.config import DataKind, SuiteConfig
+from letvic.suite.datasets import SuiteDataset, given_root_key
+from letvic.suite.models import model_entries
+from letvic.suite.training import NOT_AVAILABLE, resolve_checkpoint
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
+TWO_STEPS = ("clips.length=2", "num_workers=0", "val_split=", "max_iters=2")
+
+
+def test_resume_shipped_and_not_available(tmp_path):
+    entry = next(e for e in model_entries("tiny", tmp_path / "assets") if e.name == "letvic_tiny")
+    datasets = {DataKind.MAIN: SuiteDataset(DataKind.MAIN, FIXTURE, given_root_key(FIXTURE))}
+    cfg = SuiteConfig(out=tmp_path / "out", preset="tiny", train=False, train_overrides=TWO_STEPS,
+                      assets=tmp_path / "assets", budget_min=5, threads=1, progress=False)
+    run_dir = cfg.out / "train" / entry.name
+    # an interrupted run: step 1 of 2, a 'last' checkpoint but no 'final'
+    train(FIXTURE, run_dir, entry.train_config(TWO_STEPS, 300.0, 1), progress=False, stop_after=1)
+    assert (run_dir / "last.safetensors").is_file() and not (run_dir / "final.safetensors").exists()
+    assert resolve_checkpoint(entry, cfg, datasets, StageLog(quiet=True)).status == NOT_AVAILABLE
+
+    log = StageLog(quiet=True)
+    info = resolve_checkpoint(entry, replace(cfg, train=True), datasets, log)
+    assert info.available and info.source == "trained" and info.steps == 2  # resumed, not restarted
+    assert info.path == run_dir / "final.safetensors" and info.budget_s == 300.0 and info.hardware
+    assert "resumed" in log.records[-1].what and not log.records[-1].cached
+
+    again = StageLog(quiet=True)
+    assert resolve_checkpoint(entry, cfg, datasets, again).sha256 == info.sha256 and again.records[0].cached
+
+    entry.checkpoint.parent.mkdir(parents=True)
+    shutil.copy(info.path, entry.checkpoint)  # a shipped checkpoint wins over the run folder
+    shipped = resolve_checkpoint(entry, cfg, datasets, StageLog(quiet=True))
+    assert shipped.source == "shipped" and shipped.path == entry.checkpoint and shipped.steps == 2
