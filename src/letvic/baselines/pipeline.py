@@ -22,7 +22,7 @@ from letvic.baselines.pointpillars.detector import PointPillars
 from letvic.data.spd_reader import SPDDataset
 from letvic.engine.checkpoint import load_weights
 from letvic.engine.inference import InferenceRun
-from letvic.errors import ConfigError, DataFormatError
+from letvic.errors import DataFormatError
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import FramePredictions
 from letvic.overrides import from_dict
@@ -45,9 +45,9 @@ def load_detector(path: str | Path, device: torch.device | str = "cpu") -> Point
                               field="metadata.letvic.architecture")
     try:
         cfg = from_dict(PointPillarsConfig, meta["pointpillars"])
-    except (ConfigError, TypeError) as exc:
-        raise DataFormatError(path, f"invalid PointPillars configuration ({exc})", field="metadata.letvic.pointpillars") \
-            from None
+    except (ValueError, TypeError, KeyError) as exc:  # ConfigError is a ValueError
+        raise DataFormatError(path, f"invalid PointPillars configuration ({exc})",
+                              field="metadata.letvic.pointpillars") from None
     model = PointPillars(cfg)
     try:
         model.load_state_dict(tensors)

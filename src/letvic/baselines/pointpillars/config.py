@@ -14,7 +14,8 @@ import math
 from dataclasses import dataclass, field, replace
 
 from letvic.errors import ConfigError
-from letvic.models.config import INFRASTRUCTURE_RANGE, VEHICLE_RANGE, PillarConfig, TrunkConfig
+from letvic.models import config as letvic_presets
+from letvic.models.config import INFRASTRUCTURE_RANGE, ModelConfig, PillarConfig, TrunkConfig
 
 
 class FusionMode(enum.Enum):
@@ -79,7 +80,8 @@ class AnchorConfig:
         for name in ("lengths", "widths", "heights", "z_vehicle", "z_infrastructure", "pos_iou", "neg_iou"):
             n = len(getattr(self, name))
             if n != num_classes:
-                raise ConfigError(f"pointpillars.anchors.{name}: expected {num_classes} values (one per class), got {n}")
+                raise ConfigError(f"pointpillars.anchors.{name}: expected {num_classes} values (one per class), "
+                                  f"got {n}")
         if min(self.lengths + self.widths + self.heights) <= 0:
             raise ConfigError("pointpillars.anchors: anchor sizes must be > 0 metres")
         for p, q in zip(self.pos_iou, self.neg_iou):
@@ -156,13 +158,15 @@ class PointPillarsConfig:
 
     def __post_init__(self) -> None:
         if not isinstance(self.fusion, FusionMode):
-            raise ConfigError(f"pointpillars.fusion must be one of {[m.value for m in FusionMode]}, got {self.fusion!r}")
+            raise ConfigError(f"pointpillars.fusion must be one of {[m.value for m in FusionMode]}, "
+                              f"got {self.fusion!r}")
         self.anchors.check(len(self.classes))
         if len(self.loss.code_weights) != 7:
             raise ConfigError(f"pointpillars.loss.code_weights: expected 7 values, got {len(self.loss.code_weights)}")
         if self.uses_infrastructure_encoder and (
                 self.vehicle_pillars.out_channels != self.infrastructure_pillars.out_channels):
-            raise ConfigError("pointpillars: both sides' pillar nets must have the same out_channels (one shared trunk)")
+            raise ConfigError("pointpillars: both sides' pillar nets must have the same out_channels "
+                              "(one shared trunk)")
         for name in ("nms_iou", "late_merge_iou"):
             if not 0 < getattr(self, name) <= 1:
                 raise ConfigError(f"pointpillars.{name} must be in (0, 1], got {getattr(self, name)}")
@@ -184,33 +188,27 @@ class PointPillarsConfig:
         return int(self.trunk.stage_strides[0])
 
 
-def _sized(pillar: dict, trunk: TrunkConfig, fusion: FusionMode) -> PointPillarsConfig:
+def _from_letvic(model: ModelConfig, fusion: FusionMode) -> PointPillarsConfig:
+    """LET-VIC's pillar encoders and trunk of a model preset, without the extra stride-2 FPN levels (the
+    head reads only the finest level, so they would be dead weight)."""
     return PointPillarsConfig(
-        vehicle_pillars=PillarConfig(point_cloud_range=VEHICLE_RANGE, **pillar),
-        infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
-        trunk=trunk,
+        classes=model.classes,
+        vehicle_pillars=model.vehicle_pillars,
+        infrastructure_pillars=model.infrastructure_pillars,
+        trunk=replace(model.trunk, extra_levels=0),
         fusion=fusion,
     )
 
 
 def small(fusion: FusionMode = FusionMode.VEHICLE) -> PointPillarsConfig:
-    """Sized like LET-VIC's ``small`` preset: 0.8 m pillars, the same SECOND stages and FPN width.
-
-    No extra stride-2 FPN level (the head reads only the finest level, so it would be dead weight).
-    The head grid is 64 x 64 cells of 1.6 m over the 102.4 m range.
-    """
-    pillar = dict(pillar_size=(0.8, 0.8), max_points_per_pillar=32, max_pillars_train=6000, max_pillars_test=8000,
-                  out_channels=32)
-    trunk = TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=0)
-    return _sized(pillar, trunk, fusion)
+    """LET-VIC's ``small`` pillars and trunk (0.8 m pillars, the same SECOND stages and FPN width), so the
+    baseline and the model share their feature extractor's size; head grid 64 x 64 cells of 1.6 m."""
+    return _from_letvic(letvic_presets.small(), fusion)
 
 
 def tiny(fusion: FusionMode = FusionMode.VEHICLE) -> PointPillarsConfig:
-    """The smallest sensible detector, for tests: 1.6 m pillars, head grid 32 x 32 cells of 3.2 m."""
-    pillar = dict(pillar_size=(1.6, 1.6), max_points_per_pillar=16, max_pillars_train=2000, max_pillars_test=2000,
-                  out_channels=16)
-    trunk = TrunkConfig(stage_channels=(16, 32, 32), stage_layers=(1, 1, 1), fpn_channels=32, extra_levels=0)
-    return _sized(pillar, trunk, fusion)
+    """LET-VIC's ``tiny`` pillars and trunk, for tests: 1.6 m pillars, head grid 32 x 32 cells of 3.2 m."""
+    return _from_letvic(letvic_presets.tiny(), fusion)
 
 
 PRESETS = {"small": small, "tiny": tiny}
@@ -223,4 +221,4 @@ def preset(name: str, fusion: FusionMode | str = FusionMode.VEHICLE) -> PointPil
         make = PRESETS[name]
     except KeyError:
         raise ConfigError(f"unknown PointPillars preset {name!r}; expected one of {sorted(PRESETS)}") from None
-    return replace(make(mode))
+    return make(mode)

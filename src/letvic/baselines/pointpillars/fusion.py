@@ -22,7 +22,8 @@ from letvic.baselines.pointpillars.config import BEVFusionKind
 from letvic.geometry.bev_grid import BEVGrid
 
 
-def warp_to_grid(features: Tensor, src_grid: BEVGrid, dst_grid: BEVGrid, T_src_from_dst: Tensor) -> tuple[Tensor, Tensor]:
+def warp_to_grid(features: Tensor, src_grid: BEVGrid, dst_grid: BEVGrid,
+                 T_src_from_dst: Tensor) -> tuple[Tensor, Tensor]:
     """Resample a BEV map of the source frame onto the destination grid.
 
     Args:
@@ -56,8 +57,10 @@ class BEVFusion(Protocol):
 class ConcatFusion(nn.Module):
     """``[vehicle, infrastructure * coverage, coverage]`` -> 1x1 conv -> C channels.
 
-    Initialised to the identity on the vehicle channels (zero on the rest), so training starts from
-    the vehicle-only detector. A frame without infrastructure uses zeros for it (the same path).
+    Initialised to the identity on the vehicle channels and small random weights (std 1e-2) on the
+    rest, so training starts close to the vehicle-only detector while the infrastructure branch still
+    gets gradients from the first step. A frame without infrastructure uses zeros for it (the same
+    path, which then gives exactly the vehicle features at initialisation).
     """
 
     def __init__(self, channels: int) -> None:
@@ -65,7 +68,7 @@ class ConcatFusion(nn.Module):
         self.channels = channels
         self.conv = nn.Conv2d(2 * channels + 1, channels, 1)
         with torch.no_grad():
-            self.conv.weight.zero_()
+            nn.init.normal_(self.conv.weight, std=1e-2)
             self.conv.weight[:, :channels, 0, 0] = torch.eye(channels)
             self.conv.bias.zero_()
 
