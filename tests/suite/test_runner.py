@@ -62,7 +62,10 @@ def test_all_suites_write_every_output(first_run):
     assert vic.parameters > 0 and vic.macs > v.macs > 0
     assert vic.sent_bytes_fp32 == 2 * vic.sent_bytes_fp16 > 0 and v.sent_bytes_fp32 == 0
     assert vic.raw_points_bytes > 0 and vic.peak_memory_mb is not None and vic.ms_per_frame > 0
-    assert costs["pointpillars_tiny_early"].sent_bytes_fp32 == pytest.approx(costs["pointpillars_tiny_early"].raw_points_bytes, rel=0.5)
+    early, mid = costs["pointpillars_tiny_early"], costs["pointpillars_tiny_intermediate"]
+    assert early.sent_bytes_fp32 == pytest.approx(early.raw_points_bytes, rel=0.5)  # early fusion sends the points
+    assert mid.sent_bytes_fp32 > 0 and costs["pointpillars_tiny_vehicle"].sent_bytes_fp32 == 0
+    assert costs["pointpillars_tiny_late"].sent_bytes_fp32 >= 0
 
     ran = {r.stage for r in report.log.records if not r.cached}
     assert ran == STAGES

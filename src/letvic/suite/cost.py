@@ -11,9 +11,9 @@
 - bytes sent: what the vehicle receives per frame from the infrastructure. LET-VIC: the
   infrastructure side's multi-level BEV feature maps (``LETVIC.side_features``) that VIC
   cross-attention samples, at float32 and float16; LET-V and PointPillars (vehicle): 0; early fusion:
-  the raw points; intermediate fusion: the infrastructure trunk outputs (all FPN levels: an upper
-  bound if the detector fuses fewer); late fusion: its boxes, estimated as the infrastructure label
-  count x 9 float32 values. The raw infrastructure point cloud (N x 4 float32) is the reference.
+  the raw points; intermediate fusion: the infrastructure's finest trunk level (what the detector
+  warps and fuses); late fusion: the infrastructure side's decoded boxes x 9 values. The raw
+  infrastructure point cloud (N x 4 float32) is the reference.
 """
 
 from __future__ import annotations
@@ -112,6 +112,25 @@ def _letvic_cost(model, frames: list, device, row: CostRow) -> None:
                         else "nothing (vehicle only)")
 
 
+def _late_infrastructure_boxes(detector, frames: list) -> float:
+    """Mean number of boxes the infrastructure side of a late-fusion detector sends per frame (its own
+    decoded detections; the infrastructure label count where the detector's outputs cannot be split)."""
+    import torch
+
+    from letvic.data.structures import AgentRole
+
+    counts = []
+    try:
+        with torch.no_grad():
+            for frame in frames:
+                sides = detector.forward(detector.prepare(frame, with_gt=False))
+                counts += [len(detector.decode_side(s)) for s in sides if s.role is AgentRole.INFRASTRUCTURE]
+    except Exception:  # noqa: BLE001 - another detector API: estimate from the labels
+        counts = [len(f.infrastructure.labels) for f in frames
+                  if f.infrastructure is not None and f.infrastructure.labels is not None]
+    return float(sum(counts)) / max(1, len(frames))
+
+
 def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: CostRow) -> None:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
@@ -120,8 +139,9 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
 
     detector.eval()
     outputs: list[int] = []
+    # the finest trunk level of each call: what the PointPillars head reads (and intermediate fusion warps)
     hooks = [m.register_forward_hook(lambda _m, _i, out: outputs.append(
-        sum(t.numel() for t in (out if isinstance(out, (list, tuple)) else [out]))))
+        int((out[0] if isinstance(out, (list, tuple)) else out).numel())))
         for m in detector.modules() if isinstance(m, BEVTrunk)]
     try:
         with torch.no_grad():
@@ -149,12 +169,11 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
         case "intermediate":
             numel = float(sum(trunk_calls[1:]))
             row.sent_bytes_fp32, row.sent_bytes_fp16 = 4 * numel, 2 * numel
-            row.what_is_sent = "infrastructure BEV features (all trunk levels)"
+            row.what_is_sent = "infrastructure BEV features (finest trunk level)"
         case "late":
-            boxes = sum(len(f.infrastructure.labels) for f in frames if f.infrastructure is not None
-                        and f.infrastructure.labels is not None) / max(1, len(frames))
+            boxes = _late_infrastructure_boxes(detector, frames)
             row.sent_bytes_fp32, row.sent_bytes_fp16 = 4.0 * _BOX_VALUES * boxes, 2.0 * _BOX_VALUES * boxes
-            row.what_is_sent = "infrastructure boxes (estimated from its label count)"
+            row.what_is_sent = f"infrastructure boxes ({_BOX_VALUES} values each)"
         case _:
             row.sent_bytes_fp32, row.sent_bytes_fp16, row.what_is_sent = 0.0, 0.0, "nothing (vehicle only)"
 
