@@ -28,3 +28,17 @@ def test_benchmark_bad_flags(tmp_path, capsys):
     assert main(["benchmark", "--latencies", "0,abc", "--out", str(tmp_path)]) == 1
     assert main(["benchmark", "--models", "letvic_huge", "--data", str(FIXTURE), "--out", str(tmp_path)]) == 1
     assert "letvic_huge" in capsys.readouterr().err
+
+
+def test_a_checkpoint_that_does_not_load_is_a_row(tmp_path):
+    assets = tmp_path / "assets"
+    assets.mkdir()
+    (assets / "letvic_tiny.safetensors").write_bytes(b"not a safetensors file")
+    out = tmp_path / "bench"
+    rc = main(["benchmark", "--data", str(FIXTURE), "--suite", "latency", "--latencies", "0", "--out", str(out),
+               "--assets", str(assets), "--preset", "tiny", "--models", "letvic_tiny", "--no-progress"])
+    assert rc == 0
+    data = json.loads((out / "results.json").read_text())
+    assert [r["status"][:39] for r in data["rows"]] == ["not available (checkpoint does not load"]
+    assert data["checkpoints"]["letvic_tiny"]["status"].startswith("not available (checkpoint does not load")
+    assert data["cost"][0]["status"].startswith("not available")

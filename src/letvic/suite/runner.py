@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from letvic.errors import LetvicError
 from letvic.suite.cache import StageLog
 from letvic.suite.config import DataKind, ModelEntry, Suite, SuiteConfig
 from letvic.suite.cost import cost_stage
@@ -43,6 +44,10 @@ SUITE_DATA: dict[Suite, tuple[DataKind, ...]] = {
     Suite.CEC: (DataKind.MAIN, DataKind.CLEAN),
     Suite.SPARSE: (DataKind.SPARSE,),
 }
+
+
+class CheckpointLoadError(Exception):
+    """A checkpoint that exists but does not load into its model (its message is the row status)."""
 
 
 @dataclass
@@ -95,7 +100,10 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
     def getter(entry: ModelEntry):
         def get():
             if entry.name not in models:
-                models[entry.name] = load_runner(entry, checkpoints[entry.name].path, device)
+                try:
+                    models[entry.name] = load_runner(entry, checkpoints[entry.name].path, device)
+                except (LetvicError, RuntimeError, KeyError, ValueError) as exc:  # stale or foreign weights
+                    raise CheckpointLoadError(f"not available (checkpoint does not load: {exc})"[:300]) from exc
             return models[entry.name]
         return get
 
@@ -111,8 +119,13 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         if not data.available:
             rows.append(_row(entry, kind, ms, ckpt, f"not available ({data.reason})"))
             continue
-        track = track_stage(entry, ckpt.sha256, getter(entry), data, cfg.split, ms, out, str(device), log,
-                            cfg.progress)
+        try:
+            track = track_stage(entry, ckpt.sha256, getter(entry), data, cfg.split, ms, out, str(device), log,
+                                cfg.progress)
+        except CheckpointLoadError as exc:
+            checkpoints[entry.name] = replace(ckpt, status=str(exc))
+            rows.append(_row(entry, kind, ms, ckpt, str(exc)))
+            continue
         tracks[(entry.name, kind, ms)] = track
         metrics = evaluate_stage(track, data.root, cfg.split, gts, log,
                                  f"{entry.name} on {kind.value} @ {ms} ms")
@@ -131,8 +144,12 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
             costs.append(CostRow(entry.name, entry.display, status=ckpt.status or "not available (no data)"))
             continue
         track = tracks.get((entry.name, primary, first_ms))
-        costs.append(cost_stage(entry, ckpt.sha256, getter(entry), datasets[primary], cfg.split,
-                                track.ms_per_frame if track else None, out, device, cfg.cost_frames, log))
+        try:
+            costs.append(cost_stage(entry, ckpt.sha256, getter(entry), datasets[primary], cfg.split,
+                                    track.ms_per_frame if track else None, out, device, cfg.cost_frames, log))
+        except CheckpointLoadError as exc:
+            checkpoints[entry.name] = replace(ckpt, status=str(exc))
+            costs.append(CostRow(entry.name, entry.display, status=str(exc)))
 
     plots: dict[str, Path] = {}
     for suite in cfg.suites:
