@@ -71,6 +71,11 @@ def uses_infrastructure(entry: ModelEntry) -> bool:
     return "model.use_infrastructure=false" not in entry.train_overrides and entry.fusion != "vehicle"
 
 
+def panel_title(entry: ModelEntry) -> str:
+    """A short panel title (the panel adds frame id and counts): "PP+AB3DMOT early" for PointPillars."""
+    return f"PP+AB3DMOT {entry.fusion}" if entry.fusion else entry.display
+
+
 def _row(entry: ModelEntry, dataset: DataKind, ms: int, ckpt: CheckpointInfo, status: str = "ok") -> ResultRow:
     return ResultRow(entry.suite.value, entry.name, entry.display, dataset.value, int(ms), status,
                      checkpoint_sha256=ckpt.sha256, steps=ckpt.steps, budget_s=ckpt.budget_s, hardware=ckpt.hardware)
@@ -161,7 +166,7 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
     pngs, gif = [], None
     for suite in cfg.suites:
         primary = SUITE_DATA[suite][0]
-        drawn = [VisualModel(e.display, tracks[(e.name, primary, first_ms)], uses_infrastructure(e))
+        drawn = [VisualModel(panel_title(e), tracks[(e.name, primary, first_ms)], uses_infrastructure(e))
                  for e in entries if e.suite is suite and (e.name, primary, first_ms) in tracks]
         if drawn:
             pngs, gif = visual_stage(datasets[primary].root, cfg.split, first_ms, drawn, cfg.visual_frames, out, log)
