@@ -38,6 +38,10 @@ def test_all_suites_write_every_output(first_run):
     assert {r.latency_ms for r in report.rows} == {0, 100}
     letv = next(r for r in by_suite["latency"] if r.display == "LET-V" and r.latency_ms == 0)
     assert letv.vehicle_only_frames == letv.frames  # LET-V never uses the infrastructure
+    letv_100 = next(r for r in by_suite["latency"] if r.display == "LET-V" and r.latency_ms == 100)
+    assert letv_100.mAP == letv.mAP and letv_100.AMOTA == letv.AMOTA  # tracked once, repeated per latency
+    assert [r.what for r in report.log.records if r.stage == "track" and r.what.startswith("letv_tiny ")] \
+        == ["letv_tiny on main @ 0 ms"]
 
     data = json.loads(report.results_json.read_text())
     assert len(data["rows"]) == len(report.rows) and data["hardware"].startswith(("CPU", "GPU"))

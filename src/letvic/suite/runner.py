@@ -124,6 +124,12 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         if not data.available:
             rows.append(_row(entry, kind, ms, ckpt, f"not available ({data.reason})"))
             continue
+        same = next((r for r in rows if r.model == entry.name and r.dataset == kind.value and r.ok), None)
+        if same is not None and not uses_infrastructure(entry):
+            # a vehicle-only model never reads the infrastructure: latency changes nothing of its run
+            rows.append(replace(same, latency_ms=int(ms)))
+            tracks[(entry.name, kind, ms)] = tracks[(entry.name, kind, same.latency_ms)]
+            continue
         try:
             track = track_stage(entry, ckpt.sha256, getter(entry), data, cfg.split, ms, out, str(device), log,
                                 cfg.progress)
