@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from letvic.data.spd_reader import SPDDataset
 from letvic.suite.cache import StageLog
 from letvic.suite.config import DataKind
-from letvic.suite.datasets import checked_same_ground_truth, same_ground_truth, simulated_dataset
+from letvic.suite.config import Suite, SuiteConfig
+from letvic.suite.datasets import (checked_same_ground_truth, prepare_datasets, recorded_sim_config, same_ground_truth,
+                                   simulated_dataset)
 
 from .conftest import tiny_sim
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
 
 
 def test_zero_error_copy_has_the_same_gt_and_a_different_calibration(tmp_path):
@@ -34,3 +40,18 @@ def test_zero_error_copy_has_the_same_gt_and_a_different_calibration(tmp_path):
     # re-simulating the same config is cached; another config replaces the folder
     assert simulated_dataset(DataKind.MAIN, tmp_path / "main", sim, cached, progress=False).key == main.key
     assert cached.records[-1].cached
+
+
+def test_given_simulated_data_gets_its_error_free_copy(tmp_path):
+    sim = tiny_sim("benchmark", 0.3)
+    main = simulated_dataset(DataKind.MAIN, tmp_path / "given", sim, StageLog(quiet=True), progress=False)
+    assert recorded_sim_config(main.root) == sim
+    assert recorded_sim_config(FIXTURE) is None  # not written by the simulator
+    cfg = SuiteConfig(data=main.root, out=tmp_path / "out", suites=(Suite.CEC,), progress=False)
+    datasets = prepare_datasets(cfg, {DataKind.MAIN, DataKind.CLEAN}, StageLog(quiet=True))
+    clean = datasets[DataKind.CLEAN]
+    assert clean.available and clean.simulated and clean.root == tmp_path / "out" / "data" / "data_noerror"
+    assert recorded_sim_config(clean.root) == sim.replace(calib_error_m=0.0, calib_error_deg=0.0)
+    real = prepare_datasets(SuiteConfig(data=FIXTURE, out=tmp_path / "out2", progress=False),
+                            {DataKind.MAIN, DataKind.CLEAN}, StageLog(quiet=True))
+    assert not real[DataKind.CLEAN].available and "--clean-data" in real[DataKind.CLEAN].reason

@@ -3,7 +3,9 @@
 - MAIN: ``--data`` or the ``benchmark`` preset simulated into ``out/data/benchmark``;
 - CLEAN: the MAIN scenes without calibration error (``calib_error_m = calib_error_deg = 0``, same
   seed: the simulator draws every error whatever its magnitude, so scenes, motion and GT stay the
-  same - checked here frame by frame), the CEC suite's upper bound;
+  same - checked here frame by frame), the CEC suite's upper bound. For a given ``--data`` written
+  by the simulator its recorded config (``letvic_simulation.json``) is re-simulated without error;
+  real data needs ``--clean-data``;
 - SPARSE: ``--sparse-data`` or the ``sparse`` preset simulated into ``out/data/sparse``.
 
 Each dataset carries a ``key`` (its simulator config hash, or a given root's path + data_info
@@ -55,6 +57,23 @@ def given_root_key(root: Path) -> str:
         p = root / rel
         stamps[rel] = [p.stat().st_size, p.stat().st_mtime_ns] if p.is_file() else None
     return stage_key("data", 1, root=str(root.resolve()), stamps=stamps)
+
+
+def recorded_sim_config(root: Path):
+    """The :class:`~letvic.sim.config.SimConfig` a simulated root was written with (its
+    ``letvic_simulation.json``), or None for real data or a record this version cannot read."""
+    from letvic.errors import LetvicError
+    from letvic.overrides import from_dict
+    from letvic.sim.config import SimConfig
+    from letvic.sim.simulate import PROVENANCE_FILE
+
+    record = root / PROVENANCE_FILE
+    if not record.is_file():
+        return None
+    try:
+        return from_dict(SimConfig, json.loads(record.read_text())["config"])
+    except (LetvicError, ValueError, KeyError, TypeError):
+        return None
 
 
 def simulated_dataset(kind: DataKind, root: Path, sim, log: StageLog, progress: bool) -> SuiteDataset:
@@ -136,6 +155,9 @@ def prepare_datasets(cfg: SuiteConfig, needed: set[DataKind], log: StageLog) -> 
             clean = SuiteDataset(DataKind.CLEAN, root, given_root_key(root))
         elif cfg.data is None:
             clean = simulated_dataset(DataKind.CLEAN, data_dir / "benchmark_noerror", cfg.clean_sim, log, cfg.progress)
+        elif (recorded := recorded_sim_config(Path(cfg.data))) is not None:
+            clean = simulated_dataset(DataKind.CLEAN, data_dir / "data_noerror",
+                                      recorded.replace(calib_error_m=0.0, calib_error_deg=0.0), log, cfg.progress)
         else:
             clean = SuiteDataset(DataKind.CLEAN, None, "", reason="no error-free copy of --data (give --clean-data)")
         if clean.root is not None:
