@@ -25,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite", default="all", help="latency, cec, sparse, a comma list, or all (default)")
     p.add_argument("--out", default="benchmark_out", help="output folder (default benchmark_out)")
     p.add_argument("--train", action="store_true", help="train missing checkpoints (resumable)")
-    p.add_argument("--budget-min", type=float, default=60.0, help="training budget per model, minutes (default 60)")
+    p.add_argument("--budget-min", type=float, default=60.0, help="training budget per model, minutes (default 60; 0: no limit, the full schedule)")
     p.add_argument("--latencies", default="0,100,200,300", help="latencies in ms (default 0,100,200,300)")
     p.add_argument("--split", default="val", help="split to evaluate (default val)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda")
