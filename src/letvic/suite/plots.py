@@ -13,7 +13,8 @@ _TITLES = {"mAP": "mAP (mean)", "mAP_car": "mAP (car)", "AMOTA": "AMOTA (mean)",
 def plot_metrics_vs_latency(rows: list[ResultRow], out_png: str | Path, title: str) -> Path | None:
     """One subplot per metric (``METRICS``), x = latency (ms), one line per (model, dataset) series.
 
-    Only rows with metrics are drawn; series on the "clean" dataset are dashed. Returns None (and
+    Only rows with metrics are drawn; a model keeps its colour, its series on the "clean" dataset
+    (no calibration error) is dashed. Returns None (and
     writes nothing) when no row has metrics.
     """
     ok = [r for r in rows if r.ok]
@@ -27,6 +28,8 @@ def plot_metrics_vs_latency(rows: list[ResultRow], out_png: str | Path, title: s
     series: dict[tuple[str, str], list[ResultRow]] = {}
     for r in ok:
         series.setdefault((r.display, r.dataset), []).append(r)
+    displays = list(dict.fromkeys(d for d, _ in series))
+    colours = {d: plt.get_cmap("tab10")(i % 10) for i, d in enumerate(displays)}  # one colour per model
     fig, axes = plt.subplots(2, 4, figsize=(18, 8), squeeze=False)
     for ax, metric in zip(axes.ravel(), METRICS):
         for (display, dataset), rs in series.items():
@@ -34,7 +37,7 @@ def plot_metrics_vs_latency(rows: list[ResultRow], out_png: str | Path, title: s
             if not pts:
                 continue
             label = display + (" (no calib. error)" if dataset == "clean" else "")
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o",
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", color=colours[display],
                     linestyle="--" if dataset == "clean" else "-", label=label)
         ax.set_title(_TITLES[metric])
         ax.set_xlabel("latency (ms)")
