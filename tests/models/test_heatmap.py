@@ -1,0 +1,127 @@
+"""BEV centre heatmap: targets, loss, query selection, and the anchor-like matching it enables."""
+
+import math
+from dataclasses import replace
+
+import torch
+
+from letvic.geometry.bev_grid import BEVGrid
+from letvic.models.config import LossConfig, QueryInit, tiny
+from letvic.models.criterion import ClipMatcher
+from letvic.models.heatmap import BEVHeatmapQueries, gaussian_focal_loss, gaussian_radius, heatmap_targets
+from letvic.models.inputs import GroundTruth
+from letvic.models.letvic import LETVIC
+from letvic.models.track_state import QueryCandidates
+
+GRID = BEVGrid.from_range((-10.0, -20.0, -5.0, 10.0, 20.0, 3.0), (2.0, 2.0))  # 20 rows (y) x 10 cols (x)
+SHAPE = (20, 10)
+
+
+def _box(x, y, l=4.0, w=2.0):
+    return torch.tensor([[x, y, -1.0, l, w, 1.5, 0.0, 0.0, 0.0]])
+
+
+def test_target_peak_is_one_at_the_cell_of_the_centre_rows_are_y():
+    t = heatmap_targets(_box(3.1, -13.0), torch.tensor([1]), GRID, SHAPE, 3)
+    assert t.shape == (200, 3)
+    # x = 3.1 -> col floor((3.1 + 10) / 2) = 6; y = -13 -> row floor((-13 + 20) / 2) = 3
+    assert t[3 * 10 + 6, 1] == 1.0 and (t == 1.0).sum() == 1
+    assert t[:, 0].abs().sum() == 0 and t[:, 2].abs().sum() == 0
+    assert 0 < t[3 * 10 + 7, 1] < 1 and t[3 * 10 + 7, 1] > t[3 * 10 + 8, 1]
+
+
+def test_target_two_objects_same_class_take_the_max_and_outside_is_ignored():
+    boxes = torch.cat([_box(-9.0, -19.0), _box(9.0, 19.0), _box(30.0, 0.0)])
+    t = heatmap_targets(boxes, torch.tensor([0, 0, 0]), GRID, SHAPE, 1)
+    assert t[0, 0] == 1.0 and t[199, 0] == 1.0 and (t == 1.0).sum() == 2
+    empty = heatmap_targets(torch.zeros(0, 9), torch.zeros(0, dtype=torch.long), GRID, SHAPE, 1)
+    assert empty.abs().sum() == 0
+
+
+def test_gaussian_radius_known_value_and_monotonic():
+    # CenterNet's rule for a 4 x 2 cell box at overlap 0.1: cases 4.57, 8.68 and 1.2 (by hand) -> 1.2
+    r = gaussian_radius(torch.tensor([4.0, 8.0]), torch.tensor([2.0, 4.0]), 0.1)
+    assert math.isclose(float(r[0]), 1.2, rel_tol=1e-4) and r[1] > r[0]
+
+
+def test_gaussian_focal_loss_prefers_the_target():
+    t = heatmap_targets(_box(0.0, 0.0), torch.tensor([0]), GRID, SHAPE, 1)
+    good = torch.where(t == 1.0, torch.tensor(4.0), torch.tensor(-6.0))
+    bad = torch.where(t == 1.0, torch.tensor(-6.0), torch.tensor(4.0))
+    assert gaussian_focal_loss(good, t) < 0.1 < gaussian_focal_loss(bad, t)
+
+
+def test_queries_start_at_the_strongest_local_maxima():
+    torch.manual_seed(0)
+    q = BEVHeatmapQueries(embed_dims=8, num_classes=2, num_queries=5)
+    bev = torch.zeros(1, 200, 8)
+    with torch.no_grad():  # a head that reads channel 0 as the class-1 logit
+        q.head[0].weight.zero_(), q.head[0].bias.zero_(), q.head[2].weight.zero_()
+        q.head[0].weight[0, 0] = 1.0
+        q.head[2].weight[1, 0] = 1.0
+        q.head[2].bias.fill_(-5.0)
+    bev[0, 3 * 10 + 6, 0] = 9.0  # strong peak
+    bev[0, 3 * 10 + 7, 0] = 8.0  # its neighbour: not a local maximum
+    bev[0, 15 * 10 + 2, 0] = 7.0  # second peak
+    out = q(bev, SHAPE)
+    assert out.cells[:2].tolist() == [36, 152]
+    assert 37 not in out.cells[:4].tolist()
+    # reference = cell centre, normalised: col 6 of 10 -> 0.65, row 3 of 20 -> 0.175; z mid-height
+    torch.testing.assert_close(out.reference[0, 0], torch.tensor([0.65, 0.175, 0.5]))
+    assert out.content.shape == (1, 5, 8) and out.pos.shape == (1, 5, 8) and out.logits.shape == (200, 2)
+
+
+def test_matcher_assigns_the_query_born_at_the_object():
+    """With anchors, the centre cost uses the birth cell, not a prediction that drifted elsewhere."""
+    gt = GroundTruth(_box(5.0, 5.0), torch.tensor([0]), ("a",))
+    codes = torch.zeros(1, 2, 10)
+    codes[0, 0, :2] = torch.tensor([5.0, 5.0])  # query 0 predicts the object's place ...
+    codes[0, 1, :2] = torch.tensor([-8.0, -8.0])  # ... query 1 predicts far away
+    cand = QueryCandidates(is_track=torch.zeros(2, dtype=torch.bool), ids=torch.full((2,), -1),
+                           miss_counts=torch.zeros(2, dtype=torch.long), class_logits=torch.zeros(1, 2, 1),
+                           box_codes=codes, scores=torch.zeros(2), labels=torch.zeros(2, dtype=torch.long),
+                           boxes=torch.zeros(2, 9), next_id=0)
+    m = ClipMatcher(LossConfig(), 1)
+    assert m.match(cand, gt).tolist() == [0, -1]
+    # ... but query 1 was born at the object's cell: it gets the object
+    anchored = replace(cand, anchor_xy=torch.tensor([[-8.0, -8.0], [5.0, 5.0]]))
+    assert m.match(anchored, gt).tolist() == [-1, 0]
+
+
+def _frame():
+    import numpy as np
+
+    from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
+    from letvic.geometry.boxes import Boxes3D
+
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(-40, 40, (3000, 2)), rng.uniform(-1.8, 0.0, 3000), rng.uniform(0, 1, 3000)]
+    veh = AgentFrame(AgentRole.VEHICLE, "000000", "0001", 0.0, pts.astype(np.float32), np.eye(4))
+    gt = ObjectLabels(Boxes3D([[10.0, 5.0, -1.0]], [[4.5, 1.9, 1.6]], [0.0], frame="vehicle_lidar"),
+                      class_name=["car"], track_id=["1"])
+    return CooperativeFrame(veh, None, None, 0.0, gt)
+
+
+def test_heatmap_loss_enters_the_clip_loss_and_reaches_the_head():
+    cfg = tiny()
+    cfg = replace(cfg, decoder=replace(cfg.decoder, query_init=QueryInit.BEV_HEATMAP))
+    torch.manual_seed(0)
+    model = LETVIC(cfg)
+    assert model.query_embedding is None and model.heatmap_queries is not None
+    matcher = ClipMatcher(cfg.loss, cfg.num_classes, cfg.encoder)
+    matcher.start_clip()
+    model.step(_frame(), model.initial_state(), matcher)
+    loss = matcher.clip_loss()
+    assert loss.heatmap > 0 and math.isclose(float(loss.total.detach()), float((loss.cls.sum() + loss.box.sum()).detach()) + loss.heatmap,
+                                             rel_tol=1e-5)
+    loss.total.backward()
+    assert model.heatmap_queries.head[-1].weight.grad.abs().sum() > 0
+    # without the encoder configuration the matcher cannot build targets: a clear error
+    bare = ClipMatcher(cfg.loss, cfg.num_classes)
+    bare.start_clip()
+    try:
+        model.step(_frame(), model.initial_state(), bare)
+    except ValueError as exc:
+        assert "encoder=model.cfg.encoder" in str(exc)
+    else:
+        raise AssertionError("expected a ValueError")
