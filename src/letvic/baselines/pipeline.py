@@ -29,6 +29,10 @@ from letvic.overrides import from_dict
 
 #: the architecture name written into the checkpoint metadata by training
 ARCHITECTURE = "pointpillars"
+#: detections scoring below this are not given to AB3DMOT by default (the detection results keep them):
+#: every detection starts a track, so the hundreds of low-score boxes a detector reports for mAP would
+#: cost AB3DMOT ~10x the time (200 vs 26 ms per frame at 300 vs 90 boxes) for tracks that never reach min_hits
+DEFAULT_TRACKING_MIN_SCORE = 0.1
 
 
 def load_detector(path: str | Path, device: torch.device | str = "cpu") -> PointPillars:
@@ -64,7 +68,8 @@ def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DM
     Args:
         detector: the detector (put in eval mode here).
         dataset: the frames (latency and calibration as the dataset pairs them).
-        tracker: AB3DMOT parameters, including the tracking frame (default: DAIR-V2X's, vehicle frame).
+        tracker: AB3DMOT parameters, including the tracking frame and ``min_score`` (default: DAIR-V2X's,
+            vehicle frame, ``min_score`` = :data:`DEFAULT_TRACKING_MIN_SCORE`).
         progress: show a progress bar.
 
     Returns:
@@ -74,7 +79,7 @@ def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DM
         ``seconds`` (detection + tracking wall time, excluding data reading).
     """
     detector.eval()
-    config = tracker or AB3DMOTConfig()
+    config = tracker or AB3DMOTConfig(min_score=DEFAULT_TRACKING_MIN_SCORE)
     max_tracks = SPD_NUSCENES_V1.max_boxes_per_sample
     run = InferenceRun()
     bar = tqdm(total=len(dataset), desc="detect+track", unit="frame", disable=not progress, dynamic_ncols=True)

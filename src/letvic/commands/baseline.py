@@ -23,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tracking-frame", default="vehicle", choices=["vehicle", "world"],
                    help="AB3DMOT's frame: the vehicle LiDAR frame as DAIR-V2X releases it (default), or the "
                         "world frame (ego motion removed)")
+    p.add_argument("--min-score", type=float, default=None,
+                   help="detections scoring below this are not tracked (default 0.1; the detection file keeps "
+                        "them all)")
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
     p.add_argument("--no-progress", action="store_true")
@@ -30,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
-    from letvic.baselines.pipeline import detect_and_track, load_detector
+    from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_detector
     from letvic.commands.track import detection_path
     from letvic.data.latency import LatencyConvention
     from letvic.data.spd_reader import SPDDataset
@@ -43,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
     ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
                     latency_convention=LatencyConvention.parse(args.latency_convention))
     frame = TrackingFrame.WORLD if args.tracking_frame == "world" else TrackingFrame.SENSOR
-    run_ = detect_and_track(detector, ds, AB3DMOTConfig(tracking_frame=frame), progress=not args.no_progress)
+    min_score = DEFAULT_TRACKING_MIN_SCORE if args.min_score is None else args.min_score
+    tracker = AB3DMOTConfig(tracking_frame=frame, min_score=min_score)
+    run_ = detect_and_track(detector, ds, tracker, progress=not args.no_progress)
     tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
     detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
     print(f"PointPillars ({detector.cfg.fusion.value} fusion) + AB3DMOT ({args.tracking_frame} frame): "

@@ -92,3 +92,14 @@ def test_load_detector_rejects_other_checkpoints(tmp_path):
     save_weights(bad, {"w": torch.zeros(1)}, {"architecture": "pointpillars", "pointpillars": {"fusion": "sideways"}})
     with pytest.raises(DataFormatError, match="invalid PointPillars configuration"):
         load_detector(bad)
+
+
+def test_low_scores_are_detected_but_not_tracked_by_default():
+    model = PointPillars(preset("tiny"))
+    weak = Detections(Boxes3D([[10.0, 0.0, -1.0]], [[4.5, 1.9, 1.6]], [0.0]), ["car"], [0.05])
+    model.detect = lambda frame: weak
+    ds = SPDDataset(FIXTURE, split="train")
+    run = detect_and_track(model, ds, progress=False)
+    assert all(len(p.boxes) == 0 for p in run.tracking) and all(len(p.boxes) == 1 for p in run.detection)
+    run = detect_and_track(model, ds, AB3DMOTConfig(min_score=0.0), progress=False)
+    assert [len(p.boxes) for p in run.tracking] == [0, 0, 1, 1]

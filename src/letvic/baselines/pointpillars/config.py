@@ -153,7 +153,7 @@ class PointPillarsConfig:
     nms_iou: float = 0.1
     late_merge_iou: float = 0.1
     score_threshold: float = 0.05
-    nms_pre: int = 1000
+    nms_pre: int = 500
     max_boxes: int = 300
 
     def __post_init__(self) -> None:
