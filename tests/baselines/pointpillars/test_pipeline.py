@@ -103,3 +103,12 @@ def test_low_scores_are_detected_but_not_tracked_by_default():
     assert all(len(p.boxes) == 0 for p in run.tracking) and all(len(p.boxes) == 1 for p in run.detection)
     run = detect_and_track(model, ds, AB3DMOTConfig(min_score=0.0), progress=False)
     assert [len(p.boxes) for p in run.tracking] == [0, 0, 1, 1]
+
+
+def test_cli_rejects_fusion_for_letvic_and_unknown_presets(tmp_path, capsys):
+    assert main(["train", "--fusion", "early", "--preset", "tiny", "--data", str(FIXTURE),
+                 "--out", str(tmp_path / "x")]) == 1
+    assert "--fusion applies to --model pointpillars only" in capsys.readouterr().err
+    assert main(["train", "--model", "pointpillars", "--preset", "paper", "--data", str(FIXTURE),
+                 "--out", str(tmp_path / "y")]) == 1
+    assert "unknown PointPillars preset 'paper'" in capsys.readouterr().err
