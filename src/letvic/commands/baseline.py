@@ -1,4 +1,4 @@
-"""Tracking by detection: a PointPillars checkpoint per frame, AB3DMOT across frames; writes the results files.
+r"""Tracking by detection: a PointPillars checkpoint per frame, AB3DMOT across frames; writes the results files.
 
 Example:
   letvic baseline --detector runs/pointpillars_early_small/final.safetensors --data sim/benchmark \
