@@ -85,3 +85,30 @@ def test_checkpointed_state_excludes_anchors(frames):
     keys = model.state_dict().keys()
     assert not any("anchor" in k for k in keys)
     assert any(k.startswith("infrastructure_pillars.") for k in keys)
+
+
+def test_late_fusion_moves_infrastructure_boxes_into_the_vehicle_frame_and_merges(frames, monkeypatch):
+    from letvic.data.objects import Detections
+    from letvic.geometry.boxes import Boxes3D
+
+    frame, _ = frames
+    model = PointPillars(preset("tiny", FusionMode.LATE)).eval()
+    T = frame.T_veh_from_inf
+    seen_by_both = np.array([12.0, 3.0, -1.0])  # vehicle frame
+    only_inf = np.array([30.0, -8.0, -1.0])
+    to_inf = np.linalg.inv(T)
+    inf_centres = (np.c_[np.stack([seen_by_both + [0.5, 0, 0], only_inf]), np.ones(2)] @ to_inf.T)[:, :3]
+
+    def fake(side):
+        if side.role is AgentRole.VEHICLE:
+            return Detections(Boxes3D([seen_by_both], [[4.5, 1.9, 1.6]], [0.2]), ["car"], [0.5])
+        yaw = 0.2 - np.arctan2(T[1, 0], T[0, 0])
+        return Detections(Boxes3D(inf_centres, [[4.5, 1.9, 1.6]] * 2, [yaw, yaw], frame="infrastructure_lidar"),
+                          ["car", "car"], [0.5, 0.8])
+
+    monkeypatch.setattr(model, "decode_side", fake)
+    dets = model.detect(frame)
+    assert dets.boxes.frame == "vehicle_lidar" and len(dets) == 2
+    np.testing.assert_allclose(dets.boxes.center[0], only_inf, atol=1e-9)  # best score first
+    np.testing.assert_allclose(dets.boxes.center[1], seen_by_both + [0.25, 0, 0], atol=1e-9)  # equal weights
+    np.testing.assert_allclose(dets.boxes.yaw, [0.2, 0.2], atol=1e-9)
