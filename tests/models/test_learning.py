@@ -10,7 +10,7 @@ import torch
 from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.geometry.boxes import Boxes3D
 from letvic.geometry.transforms import invert, make_transform, rotation_z, transform_points
-from letvic.models.config import tiny
+from letvic.models.config import small, tiny
 from letvic.models.criterion import ClipMatcher
 from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
@@ -163,3 +163,45 @@ def test_tiny_loss_falls_within_a_few_steps():
         torch.set_num_threads(threads)
     assert np.isfinite(losses).all()
     assert np.mean(losses[-3:]) < 0.8 * np.mean(losses[:3]), losses
+
+
+@pytest.mark.slow
+def test_small_learns_a_frame_within_a_few_dozen_steps():
+    """The CPU preset (BEV-heatmap queries) must converge fast: the diagnosis of docs/model.md
+    "Trainability" (with learned queries it did not overfit one clip in 200 steps)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        torch.manual_seed(0)
+        frames = build_clip()[:1]
+        cfg = small()
+        model = LETVIC(replace(cfg, tracking=replace(cfg.tracking, train_drop_prob=0.0, train_fp_ratio=0.0)))
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
+        matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes, model.cfg.encoder)
+        losses = []
+        for _ in range(60):
+            model.train()
+            matcher.start_clip()
+            run_clip(model, frames, matcher)
+            loss = matcher.clip_loss().total
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 35.0)
+            opt.step()
+            losses.append(float(loss.detach()))
+        model.eval()
+        with torch.no_grad():
+            inputs = model.prepare(frames[0], model.initial_state())
+            bev = model.encode_bev(inputs, model.initial_state())
+            init = model.heatmap_queries(bev, model.cfg.encoder.bev_shape)
+    finally:
+        torch.set_num_threads(threads)
+    first, last = np.mean(losses[:3]), np.mean(losses[-3:])
+    assert first / last >= 4.0, losses
+    # at inference (BatchNorm on running statistics) the G strongest heatmap peaks are the G cars' cells
+    from letvic.models.heatmap import heatmap_targets
+
+    target = heatmap_targets(inputs.gt.boxes, inputs.gt.labels, model.cfg.encoder.grid, model.cfg.encoder.bev_shape,
+                             model.cfg.num_classes)
+    gt_cells = set((target.max(-1).values == 1.0).nonzero().flatten().tolist())
+    assert set(init.cells[: len(gt_cells)].tolist()) == gt_cells
