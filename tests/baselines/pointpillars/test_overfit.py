@@ -44,6 +44,6 @@ def test_tiny_detector_overfits_one_frame(fusion):
         optimizer.zero_grad()
         loss.total.backward()
         optimizer.step()
-    assert float(loss.total) < 0.1 * first
+    assert float(loss.total.detach()) < 0.1 * first
     model.eval()
     assert car_recall(model, frame) > 0.5
