@@ -244,7 +244,8 @@ def small() -> ModelConfig:
                           bn_momentum=0.1),
         encoder=BEVEncoderConfig(bev_shape=(40, 40), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
                                  tsa_points=4, cross_points=4, height_anchors=2),
-        decoder=DecoderConfig(num_queries=150, num_layers=3, num_heads=4, ffn_dims=128),
+        decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
+                              ffn_dims=128),
     )
 
 
