@@ -37,7 +37,8 @@ class QueryInit(enum.Enum):
 
     LEARNED: a learned embedding table (content, position) and a Linear for the reference points -
     the paper's / UniAD's design. BEV_HEATMAP: the top local maxima of a BEV centre heatmap
-    (TransFusion-style, :mod:`letvic.models.heatmap`) - converges in far fewer steps; the CPU presets' choice.
+    (TransFusion-style, :mod:`letvic.models.heatmap`), with an auxiliary heatmap loss and an anchor-like
+    matching; the ``small`` preset's choice (docs/model.md "Trainability" says what was measured).
     """
 
     LEARNED = "learned"

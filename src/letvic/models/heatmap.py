@@ -1,9 +1,9 @@
 """BEV centre heatmap: detect queries initialised from the BEV instead of a learned table.
 
 An option of the decoder (``DecoderConfig.query_init = QueryInit.BEV_HEATMAP``), not the paper's
-design: LET-VIC (like UniAD) starts its detect queries from a learned embedding table, which needs
-long schedules (DETR's slow convergence). For CPU budgets the ``small`` preset instead follows the
-two-stage recipe of TransFusion (Bai et al. 2022) / CenterPoint (Yin et al. 2021):
+design: LET-VIC (like UniAD) starts its detect queries from a learned embedding table, and DETR-style
+learned queries are known to need long schedules. For CPU budgets the ``small`` preset instead
+follows the query initialisation of TransFusion (Bai et al. 2022) / CenterPoint (Yin et al. 2021):
 
 1. a per-cell classification head on the fused BEV ``(1, H * W, C) -> (H * W, K)`` centre logits,
    trained with CenterNet's Gaussian focal loss against a Gaussian per GT centre (:func:`heatmap_targets`,
