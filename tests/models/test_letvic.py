@@ -181,3 +181,28 @@ def test_runs_on_cuda(model):
     with torch.no_grad():
         out = m.step(_frame(0.0), m.initial_state(), Lifecycle(m.cfg.tracking))
     assert out.class_logits.is_cuda and out.state.content.is_cuda
+
+
+def test_both_sides_share_one_trunk_batch_in_training(model):
+    """Training normalises both canvases with one set of BatchNorm statistics (what the running
+    statistics hold at inference); at inference the batched trunk equals one trunk call per side."""
+    inputs = model.prepare(_frame(), model.initial_state())
+    model.eval()
+    with torch.no_grad():
+        sides = model.side_features(inputs)
+        veh = model.trunk(model.vehicle_pillars([inputs.vehicle_points]))
+        inf = model.trunk(model.infrastructure_pillars([inputs.infrastructure_points]))
+    for got, want in zip(sides[0].levels, veh):
+        torch.testing.assert_close(got, want)
+    for got, want in zip(sides[1].levels, inf):
+        torch.testing.assert_close(got, want)
+    model.train()
+    seen = []
+    hook = model.trunk.register_forward_pre_hook(lambda mod, args: seen.append(args[0].shape[0]))
+    try:
+        with torch.no_grad():
+            model.side_features(inputs)
+    finally:
+        hook.remove()
+        model.eval()
+    assert seen == [2]

@@ -133,11 +133,30 @@ class PointPillars(nn.Module):
 
     def _features(self, encoder: PillarEncoder, points: Tensor, grid: BEVGrid) -> Tensor:
         """(1, C, H, W) finest FPN level of one sweep."""
-        feats = self.trunk(encoder([points]))[0]
+        return self._check(self.trunk(encoder([points]))[0], grid)
+
+    @staticmethod
+    def _check(feats: Tensor, grid: BEVGrid) -> Tensor:
         if tuple(feats.shape[-2:]) != grid.shape:
             raise ConfigError(f"pointpillars: head features are {tuple(feats.shape[-2:])} cells but the head grid is "
                               f"{grid.shape}; the range must be a multiple of pillar_size x stage_strides[0]")
         return feats
+
+    def _both_features(self, inputs: ModelInputs) -> tuple[Tensor, Tensor]:
+        """Finest FPN level of the vehicle and the infrastructure sweep, (1, C, H, W) each.
+
+        Same-shaped canvases go through the shared trunk as one batch of two, so that its BatchNorm
+        normalises both sides with the same statistics in training as at inference (see
+        ``letvic.models.letvic.LETVIC.side_features``).
+        """
+        veh = self.vehicle_pillars([inputs.vehicle_points])
+        inf = self.infrastructure_pillars([inputs.infrastructure_points])
+        if veh.shape == inf.shape:
+            both = self.trunk(torch.cat([veh, inf]))[0]
+            veh_feats, inf_feats = both[:1], both[1:]
+        else:
+            veh_feats, inf_feats = self.trunk(veh)[0], self.trunk(inf)[0]
+        return self._check(veh_feats, self.vehicle_grid), self._check(inf_feats, self.infrastructure_grid)
 
     def forward(self, inputs: ModelInputs) -> list[SideOutput]:
         """Head outputs of one prepared frame: the vehicle grid, plus the infrastructure grid in late fusion
@@ -145,7 +164,10 @@ class PointPillars(nn.Module):
         cfg = self.cfg
         veh_points = inputs.vehicle_points
         has_inf = inputs.has_infrastructure and cfg.fusion is not FusionMode.VEHICLE
+        inf_feats = None
         match cfg.fusion:
+            case FusionMode.LATE if has_inf:
+                fused, inf_feats = self._both_features(inputs)
             case FusionMode.VEHICLE | FusionMode.LATE:
                 fused = self._features(self.vehicle_pillars, veh_points, self.vehicle_grid)
             case FusionMode.EARLY:
@@ -156,19 +178,17 @@ class PointPillars(nn.Module):
                     veh_points = torch.cat([veh_points, torch.cat([xyz.to(inf.dtype), inf[:, 3:]], 1)], 0)
                 fused = self._features(self.vehicle_pillars, veh_points, self.vehicle_grid)
             case FusionMode.INTERMEDIATE:
-                veh = self._features(self.vehicle_pillars, veh_points, self.vehicle_grid)
                 if has_inf:
-                    inf = self._features(self.infrastructure_pillars, inputs.infrastructure_points,
-                                         self.infrastructure_grid)
+                    veh, inf = self._both_features(inputs)
                     warped, coverage = warp_to_grid(inf, self.infrastructure_grid, self.vehicle_grid,
                                                     inputs.T_inf_from_veh)
                     fused = self.fusion(veh, warped, coverage)
                 else:
-                    fused = self.fusion(veh, None, None)
+                    fused = self.fusion(self._features(self.vehicle_pillars, veh_points, self.vehicle_grid), None, None)
         outs = [SideOutput(AgentRole.VEHICLE, self.head(fused), self.anchors(AgentRole.VEHICLE))]
-        if cfg.fusion is FusionMode.LATE and has_inf:
-            inf = self._features(self.infrastructure_pillars, inputs.infrastructure_points, self.infrastructure_grid)
-            outs.append(SideOutput(AgentRole.INFRASTRUCTURE, self.head(inf), self.anchors(AgentRole.INFRASTRUCTURE)))
+        if inf_feats is not None:
+            outs.append(SideOutput(AgentRole.INFRASTRUCTURE, self.head(inf_feats),
+                                   self.anchors(AgentRole.INFRASTRUCTURE)))
         return outs
 
     # ----------------------------------------------------------------------------------------------
