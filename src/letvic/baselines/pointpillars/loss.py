@@ -21,6 +21,7 @@ from letvic.baselines.pointpillars.anchors import Anchors, AnchorTargets
 from letvic.baselines.pointpillars.box_coder import direction_target, encode
 from letvic.baselines.pointpillars.config import DetectionLossConfig
 from letvic.baselines.pointpillars.head import HeadOutput
+from letvic.models.criterion import sigmoid_focal_loss
 
 
 @dataclass
@@ -42,15 +43,6 @@ class DetectionLoss:
                              self.num_positive + other.num_positive, self.num_gt + other.num_gt)
 
 
-def sigmoid_focal_loss(logits: Tensor, targets: Tensor, alpha: float, gamma: float) -> Tensor:
-    """Element-wise focal loss of logits against 0 / 1 targets (same shape)."""
-    p = torch.sigmoid(logits)
-    ce = F.binary_cross_entropy_with_logits(logits, targets, reduction="none")
-    p_t = p * targets + (1 - p) * (1 - targets)
-    a_t = alpha * targets + (1 - alpha) * (1 - targets)
-    return a_t * (1 - p_t) ** gamma * ce
-
-
 def side_loss(out: HeadOutput, anchors: Anchors, targets: AnchorTargets, cfg: DetectionLossConfig,
               num_gt: int) -> DetectionLoss:
     """The loss of one side (batch of one map): ``out`` fields (1, N, ...) against ``targets`` of N anchors."""
@@ -58,7 +50,7 @@ def side_loss(out: HeadOutput, anchors: Anchors, targets: AnchorTargets, cfg: De
     pos = targets.positive
     cared = targets.labels >= 0
     norm = max(1, targets.num_positive)
-    cls = sigmoid_focal_loss(logits[cared], pos[cared].to(logits.dtype), cfg.focal_alpha, cfg.focal_gamma).sum() / norm
+    cls = sigmoid_focal_loss(logits[cared], pos[cared].to(logits.dtype), cfg.focal_gamma, cfg.focal_alpha).sum() / norm
     if targets.num_positive:
         gt = targets.gt_boxes[pos]
         target = encode(gt, anchors.boxes[pos])
