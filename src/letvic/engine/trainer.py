@@ -143,6 +143,21 @@ class ClipForward(nn.Module):
         return loss.total, stats
 
 
+def _build(cfg: TrainConfig, device: torch.device) -> tuple[nn.Module, nn.Module, dict]:
+    """The model of ``cfg.architecture``, the forward DDP wraps, and the checkpoint metadata that lets a
+    loader rebuild it (``load_model`` reads "model"; ``letvic.baselines.pipeline.load_detector`` reads
+    "architecture" and "pointpillars")."""
+    if cfg.architecture is Architecture.POINTPILLARS:
+        from letvic.baselines.pointpillars.detector import PointPillars
+        from letvic.baselines.pointpillars.training import FrameForward
+
+        model = PointPillars(cfg.pointpillars).to(device)
+        return model, FrameForward(model), {"architecture": cfg.architecture.value,
+                                            "pointpillars": to_dict(cfg.pointpillars)}
+    model = LETVIC(cfg.model, bf16=cfg.bf16).to(device)
+    return model, ClipForward(model), {"model": to_dict(cfg.model)}
+
+
 def _rng_state() -> dict:
     state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist()}
     if torch.cuda.is_available():
@@ -230,24 +245,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    if cfg.architecture is Architecture.POINTPILLARS:
-        from letvic.baselines.pointpillars.detector import PointPillars
-
-        model = PointPillars(cfg.pointpillars).to(info.device)
-    else:
-        model = LETVIC(cfg.model, bf16=cfg.bf16).to(info.device)
+    model, forward, description = _build(cfg, info.device)
     if cfg.init_from and not resume:
         tensors, _ = load_weights(cfg.init_from)
         try:
             model.load_state_dict(tensors)
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
-    if cfg.architecture is Architecture.POINTPILLARS:
-        from letvic.baselines.pointpillars.training import FrameForward
-
-        forward = FrameForward(model)
-    else:
-        forward = ClipForward(model)
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -280,11 +284,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     def checkpoint(name: str) -> Path:
         path = out / f"{name}.safetensors"
         if info.is_main:
-            meta = {"model": to_dict(cfg.model), "preset": cfg.preset, "step": step}
-            if cfg.architecture is Architecture.POINTPILLARS:  # letvic.baselines.pipeline.load_detector reads it
-                meta = {"architecture": cfg.architecture.value, "pointpillars": to_dict(cfg.pointpillars),
-                        "preset": cfg.preset, "step": step}
-            save_weights(path, model.state_dict(), meta)
+            save_weights(path, model.state_dict(), description | {"preset": cfg.preset, "step": step})
             if name == "last":
                 save_training_state(out / "last.state.pt", {
                     "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": _rng_state(),
