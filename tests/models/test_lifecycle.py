@@ -50,3 +50,16 @@ def test_custom_thresholds():
     a = lc.assign(_cands([0.7, 0.85, 0.55], [False, False, True], [-1, -1, 1], [0, 0, 0]))
     assert a.keep.tolist() == [False, True, True]
     assert a.report.tolist() == [False, True, False]
+
+
+def test_duplicate_births_and_tracks_suppressed_when_enabled():
+    boxes = torch.zeros(4, 9)
+    boxes[:, 3], boxes[:, 4] = 4.5, 1.9
+    boxes[:, 0] = torch.tensor([0.0, 0.5, 10.0, 10.6])  # birth 1 sits on track 0; track 3 sits on track 2
+    c = _cands([0.5, 0.9, 0.8, 0.6], [True, False, True, True], [7, -1, 8, 9], [0, 0, 0, 0])
+    c.boxes = boxes
+    plain = Lifecycle(TrackingConfig()).assign(c)
+    assert plain.keep.tolist() == [True, True, True, True]
+    a = Lifecycle(TrackingConfig(duplicate_radius=0.5)).assign(c)
+    assert a.keep.tolist() == [True, False, True, False]  # the live track wins over the better birth
+    assert a.ids.tolist() == [7, -1, 8, -1] and a.next_id == 10

@@ -77,7 +77,8 @@ def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min
                 run.capped_frames += 1
             run.tracking.append(FramePredictions.from_tracked(frame.frame_id, tracks, pose))
             run.detection.append(FramePredictions.from_detections(
-                frame.frame_id, out.detections(classes, min_detection_score, max_detections), pose))
+                frame.frame_id, out.detections(classes, min_detection_score, max_detections,
+                                               model.cfg.tracking.duplicate_radius), pose))
             bar.update(1)
             bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
     bar.close()

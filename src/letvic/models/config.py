@@ -157,7 +157,11 @@ class DecoderConfig:
 
 @dataclass(frozen=True)
 class TrackingConfig:
-    """Track-query lifecycle at inference and query interaction in training (released values)."""
+    """Track-query lifecycle at inference and query interaction in training (released values).
+
+    ``duplicate_radius``: centre-distance de-duplication of live tracks and births at inference, as a
+    fraction of the box's sqrt(l x w) (0: off, as released; :mod:`letvic.models.duplicates`).
+    """
 
     birth_score: float = 0.4
     miss_score: float = 0.35
@@ -166,6 +170,7 @@ class TrackingConfig:
     train_keep_iou: float = 0.5
     train_drop_prob: float = 0.1
     train_fp_ratio: float = 0.3
+    duplicate_radius: float = 0.0
 
 
 @dataclass(frozen=True)

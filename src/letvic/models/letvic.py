@@ -25,6 +25,7 @@ from letvic.models.bev_encoder import BEVEncoder, SideFeatures
 from letvic.models.box_coder import decode, tensor_to_boxes
 from letvic.models.config import ModelConfig, QueryInit
 from letvic.models.decoder import TrackDecoder, normalized_to_metric
+from letvic.models.duplicates import suppress_duplicates
 from letvic.models.heads import DetectionHeads
 from letvic.models.heatmap import BEVHeatmapQueries
 from letvic.models.inputs import GroundTruth, ModelInputs, prepare_inputs
@@ -81,11 +82,16 @@ class StepOutput:
             track_ids=self.query_ids[sel].cpu().numpy().astype(np.int64),
         )
 
-    def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None) -> Detections:
-        """Every query's last-layer box as a detection (best ``max_boxes`` scoring >= ``min_score``)."""
+    def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None,
+                   duplicate_radius: float = 0.0) -> Detections:
+        """Every query's last-layer box as a detection (best ``max_boxes`` scoring >= ``min_score``), with
+        centre-distance duplicates removed when ``duplicate_radius`` > 0 (:mod:`letvic.models.duplicates`)."""
         scores = self.scores.detach().float()
-        order = torch.argsort(scores, descending=True)[:max_boxes]
+        order = torch.argsort(scores, descending=True)
         order = order[scores[order] >= min_score]
+        if duplicate_radius > 0:
+            order = order[suppress_duplicates(self.boxes[order], self.labels[order], scores[order], duplicate_radius)]
+        order = order[:max_boxes]
         return Detections(tensor_to_boxes(self.boxes[order].float(), "vehicle_lidar"),
                           _class_names(self.labels[order], classes), scores[order].cpu().numpy())
 
