@@ -252,6 +252,7 @@ def small() -> ModelConfig:
                                  tsa_points=4, cross_points=4, height_anchors=2),
         decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
                               ffn_dims=128),
+        tracking=TrackingConfig(duplicate_radius=0.5),
     )
 
 
