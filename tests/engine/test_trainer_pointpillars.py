@@ -8,7 +8,7 @@ import torch
 from letvic.baselines.pipeline import load_detector
 from letvic.baselines.pointpillars import FusionMode, PointPillars
 from letvic.engine.run_log import read_log
-from letvic.engine.trainer import Architecture, TrainConfig, train
+from letvic.engine.trainer import Architecture, TrainConfig, load_model, train
 from letvic.errors import ConfigError
 from letvic.overrides import from_dict, to_dict
 
@@ -39,6 +39,8 @@ def test_train_validates_with_ab3dmot_and_checkpoints_the_config(tmp_path):
     assert reloaded.cfg == cfg.pointpillars
     a, b = result.model.state_dict(), reloaded.state_dict()
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ConfigError, match="letvic baseline"):  # letvic track on a detector checkpoint
+        load_model(result.final_weights)
 
 
 def test_resume_continues_identically(tmp_path):

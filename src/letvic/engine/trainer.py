@@ -175,6 +175,8 @@ def _set_rng_state(state: dict) -> None:
 def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
     """A model from a weights file written by training (its config travels in the metadata)."""
     tensors, meta = load_weights(path)
+    if meta.get("architecture") == Architecture.POINTPILLARS.value:
+        raise ConfigError(f"{path}: a PointPillars detector checkpoint; track with it via `letvic baseline --detector`")
     if "model" not in meta:
         raise ConfigError(f"{path}: checkpoint metadata has no 'model' configuration")
     model = LETVIC(from_dict(ModelConfig, meta["model"]))
