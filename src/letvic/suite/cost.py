@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -138,10 +139,11 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
     from letvic.models.trunk import BEVTrunk
 
     detector.eval()
-    outputs: list[int] = []
-    # the finest trunk level of each call: what the PointPillars head reads (and intermediate fusion warps)
+    outputs: list[tuple[int, ...]] = []
+    # the finest trunk level of each call (B, C, H, W): what the PointPillars head reads (and intermediate
+    # fusion warps); both sides may go through the trunk as one batch of two (vehicle first)
     hooks = [m.register_forward_hook(lambda _m, _i, out: outputs.append(
-        int((out[0] if isinstance(out, (list, tuple)) else out).numel())))
+        tuple((out[0] if isinstance(out, (list, tuple)) else out).shape)))
         for m in detector.modules() if isinstance(m, BEVTrunk)]
     try:
         with torch.no_grad():
@@ -167,7 +169,8 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
             sent, row.what_is_sent = 16.0 * inf_points, "raw infrastructure points"
             row.sent_bytes_fp32, row.sent_bytes_fp16 = sent, sent / 2
         case "intermediate":
-            numel = float(sum(trunk_calls[1:]))
+            per_sample = [math.prod(shape[1:]) for shape in trunk_calls for _ in range(shape[0])]
+            numel = float(sum(per_sample[1:]))  # every sample after the vehicle's
             row.sent_bytes_fp32, row.sent_bytes_fp16 = 4 * numel, 2 * numel
             row.what_is_sent = "infrastructure BEV features (finest trunk level)"
         case "late":
