@@ -19,6 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
     p.add_argument("--latency-convention", default="letvic", choices=["letvic", "dair"])
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="tracking.KEY=VALUE",
+                   help="override an inference setting of the checkpoint's TrackingConfig, e.g. "
+                        "tracking.birth_score=0.3 or tracking.duplicate_radius=0.5 (repeatable)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
     p.add_argument("--no-progress", action="store_true")
 
@@ -36,11 +39,12 @@ def run(args: argparse.Namespace) -> int:
     from letvic.data.spd_reader import SPDDataset
     from letvic.engine.distributed import pick_device
     from letvic.engine.inference import track_dataset
+    from letvic.engine.inference import with_tracking_overrides
     from letvic.engine.trainer import load_model
     from letvic.eval.results import results_from_predictions, write_results
 
     device = pick_device(args.device)
-    model = load_model(args.checkpoint, device)
+    model = with_tracking_overrides(load_model(args.checkpoint, device), args.overrides)
     split = None if args.split == "all" else args.split
     ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
                     latency_convention=LatencyConvention.parse(args.latency_convention))

@@ -16,10 +16,12 @@ import torch
 from tqdm.auto import tqdm
 
 from letvic.data.spd_reader import SPDDataset
+from letvic.errors import ConfigError
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import FramePredictions
 from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
+from letvic.overrides import apply_overrides
 
 
 @dataclass
@@ -44,6 +46,19 @@ class InferenceRun:
     @property
     def ms_per_frame(self) -> float:
         return 1000.0 * self.seconds / max(1, self.frames)
+
+
+def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
+    """The model with ``tracking.KEY=VALUE`` overrides of its inference lifecycle (``TrackingConfig``);
+    any other key is refused (it would not match the trained weights)."""
+    if not overrides:
+        return model
+    bad = [o for o in overrides if not o.startswith("tracking.")]
+    if bad:
+        raise ConfigError(f"--set {bad[0]!r}: only tracking.* keys (the inference lifecycle) can be changed "
+                          "on a trained checkpoint")
+    model.cfg = apply_overrides(model.cfg, list(overrides))
+    return model
 
 
 @torch.no_grad()
