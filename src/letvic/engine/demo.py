@@ -18,7 +18,7 @@ from letvic.errors import ConfigError
 
 #: the shipped checkpoints (package data, so an installed letvic finds them)
 ASSETS = Path(__file__).resolve().parents[1] / "assets" / "models"
-SHIPPED = {"LET-VIC": ASSETS / "letvic_tiny.safetensors", "LET-V": ASSETS / "letv_tiny.safetensors"}
+SHIPPED = {"LET-VIC": ASSETS / "letvic_small.safetensors", "LET-V": ASSETS / "letv_small.safetensors"}
 
 
 @dataclass(frozen=True)
