@@ -95,6 +95,30 @@ def _recall_and_ids(model, frames):
     return hits / total, ids_per_obj
 
 
+def _fit(model, frames, iterations: int, lr: float, one_cycle: bool = False) -> list[float]:
+    """AdamW (+ optional one-cycle schedule) on one clip, gradient clipping at 35; the clip losses."""
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+    sched = (torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=iterations, pct_start=0.1)
+             if one_cycle else None)
+    matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes, model.cfg.encoder)
+    losses = []
+    for it in range(iterations):
+        model.train()
+        matcher.start_clip()
+        run_clip(model, frames, matcher)
+        loss = matcher.clip_loss().total
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 35.0)
+        opt.step()
+        if sched is not None:
+            sched.step()
+        losses.append(float(loss.detach()))
+        if it % 50 == 0:
+            print(it, f"{losses[-1]:.3f}", flush=True)
+    return losses
+
+
 @pytest.mark.slow
 def test_tiny_overfits_a_clip_and_tracks_it():
     threads = torch.get_num_threads()
@@ -112,24 +136,8 @@ def _overfit_and_track():
     # re-detect tracked objects (duplicates at inference), which many clips otherwise average out
     cfg = tiny()
     model = LETVIC(replace(cfg, tracking=replace(cfg.tracking, train_drop_prob=0.0)))
-    opt = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=0.0)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=2e-3, total_steps=ITERATIONS, pct_start=0.1)
-    matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes)
-    losses = []
     t0 = time.perf_counter()
-    for it in range(ITERATIONS):
-        model.train()
-        matcher.start_clip()
-        run_clip(model, frames, matcher)
-        loss = matcher.clip_loss().total
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35.0)
-        opt.step()
-        sched.step()
-        losses.append(float(loss.detach()))
-        if it % 50 == 0:
-            print(it, f"{losses[-1]:.3f}", f"{time.perf_counter() - t0:.0f}s", flush=True)
+    losses = _fit(model, frames, ITERATIONS, lr=2e-3, one_cycle=True)
     first, last = np.mean(losses[:5]), np.mean(losses[-5:])
     print(f"loss {first:.3f} -> {last:.3f} ({first / last:.1f}x) in {time.perf_counter() - t0:.0f} s")
     assert first / last >= 5.0
@@ -167,8 +175,8 @@ def test_tiny_loss_falls_within_a_few_steps():
 
 @pytest.mark.slow
 def test_small_learns_a_frame_within_a_few_dozen_steps():
-    """The CPU preset (BEV-heatmap queries) must converge fast: the diagnosis of docs/model.md
-    "Trainability" (with learned queries it did not overfit one clip in 200 steps)."""
+    """The CPU preset must converge fast (docs/model.md "Trainability": before the BatchNorm and
+    box-head fixes it did not overfit one clip in 200 steps, and scored nothing in eval mode)."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -176,19 +184,7 @@ def test_small_learns_a_frame_within_a_few_dozen_steps():
         frames = build_clip()[:1]
         cfg = small()
         model = LETVIC(replace(cfg, tracking=replace(cfg.tracking, train_drop_prob=0.0, train_fp_ratio=0.0)))
-        opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
-        matcher = ClipMatcher(model.cfg.loss, model.cfg.num_classes, model.cfg.encoder)
-        losses = []
-        for _ in range(60):
-            model.train()
-            matcher.start_clip()
-            run_clip(model, frames, matcher)
-            loss = matcher.clip_loss().total
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 35.0)
-            opt.step()
-            losses.append(float(loss.detach()))
+        losses = _fit(model, frames, 60, lr=1e-3)
         model.eval()
         with torch.no_grad():
             inputs = model.prepare(frames[0], model.initial_state())
