@@ -234,8 +234,5 @@ def sum_frame_losses(frames: list[FrameLoss]) -> ClipLoss:
         raise ValueError("sum_frame_losses: no frame losses")
     cls = torch.stack([f.cls for f in frames]).sum(0)
     box = torch.stack([f.box for f in frames]).sum(0)
-    total = cls.sum() + box.sum()
-    for f in frames:
-        if f.heatmap is not None:
-            total = total + f.heatmap
+    total = torch.stack([f.total for f in frames]).sum()
     return ClipLoss(total=total, cls=cls, box=box, frames=list(frames))
