@@ -138,17 +138,21 @@ def checked_same_ground_truth(main: SuiteDataset, clean: SuiteDataset, split: st
     return identical, why
 
 
+def _given_or_simulated(kind: DataKind, given, folder: Path, sim_cfg, log: StageLog, progress: bool) -> SuiteDataset:
+    """The user's root for ``kind`` when one was given, else the simulated one in ``folder`` (cached)."""
+    if given is not None:
+        root = Path(given)
+        return SuiteDataset(kind, root, given_root_key(root))
+    return simulated_dataset(kind, folder, sim_cfg, log, progress)
+
+
 def prepare_datasets(cfg: SuiteConfig, needed: set[DataKind], log: StageLog) -> dict[DataKind, SuiteDataset]:
     """The datasets the chosen suites need (simulating the missing ones, cached)."""
     out: dict[DataKind, SuiteDataset] = {}
     data_dir = cfg.out / "data"
     if DataKind.MAIN in needed or DataKind.CLEAN in needed:
-        if cfg.data is not None:
-            root = Path(cfg.data)
-            out[DataKind.MAIN] = SuiteDataset(DataKind.MAIN, root, given_root_key(root))
-        else:
-            out[DataKind.MAIN] = simulated_dataset(DataKind.MAIN, data_dir / "benchmark", cfg.benchmark_sim, log,
-                                                   cfg.progress)
+        out[DataKind.MAIN] = _given_or_simulated(DataKind.MAIN, cfg.data, data_dir / "benchmark", cfg.benchmark_sim,
+                                                 log, cfg.progress)
     if DataKind.CLEAN in needed:
         if cfg.clean_data is not None:
             root = Path(cfg.clean_data)
@@ -167,10 +171,6 @@ def prepare_datasets(cfg: SuiteConfig, needed: set[DataKind], log: StageLog) -> 
                                      reason=f"its GT differs from the main data ({why})")
         out[DataKind.CLEAN] = clean
     if DataKind.SPARSE in needed:
-        if cfg.sparse_data is not None:
-            root = Path(cfg.sparse_data)
-            out[DataKind.SPARSE] = SuiteDataset(DataKind.SPARSE, root, given_root_key(root))
-        else:
-            out[DataKind.SPARSE] = simulated_dataset(DataKind.SPARSE, data_dir / "sparse", cfg.sparse_sim, log,
-                                                     cfg.progress)
+        out[DataKind.SPARSE] = _given_or_simulated(DataKind.SPARSE, cfg.sparse_data, data_dir / "sparse",
+                                                   cfg.sparse_sim, log, cfg.progress)
     return out
