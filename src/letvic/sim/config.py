@@ -220,7 +220,9 @@ def preset(name: str) -> SimConfig:
     - ``benchmark``: 20 sequences x 12 s (train / val / test 12 / 4 / 4), sized for CPU training of the
       small model and its evaluation; under 20 minutes on 2 cores.
     - ``sparse``: V2X-Sim-like: 5 Hz, the roadside unit beside one road arm 25 m from the centre looking
-      outwards, with a narrower, sparser fan, so that only part of the frames have useful cooperation.
+      outwards, with a narrower, sparser fan, so that only part of the frames have useful cooperation;
+      12 sequences x 12 s (train / val / test 7 / 3 / 2 sequences, 720 frame pairs), enough to train and
+      score the sparse suite's models.
     """
     match name:
         case "demo":
@@ -230,7 +232,7 @@ def preset(name: str) -> SimConfig:
         case "sparse":
             infra = dataclasses.replace(_infrastructure_lidar(), azimuth_fov_deg=70.0, beams=40, max_range_m=100.0)
             return SimConfig(
-                sequences=4, seconds=10.0, frame_rate_hz=5.0, infrastructure_lidar=infra,
+                sequences=12, seconds=12.0, frame_rate_hz=5.0, infrastructure_lidar=infra,
                 infra_phase_max_s=0.06, infra_roadside_m=25.0, ego_start_m=(40.0, 70.0),
             )
         case _:
