@@ -1,18 +1,27 @@
 #!/usr/bin/env bash
 # Train the benchmark suite's checkpoints (docs/benchmark.md "Reference checkpoints"), resumably.
 #
-#   bash benchmarks/train_suite_models.sh LANE [LANE ...]     LANE: pointpillars-a pointpillars-b cec-a cec-b sparse
+#   bash benchmarks/train_suite_models.sh LANE [LANE ...]
 #
-# Every model gets the CPU budget of the shipped LET-VIC `small` model (94 min at one thread). The CEC
-# variants repeat its two stages step for step (1667 steps, then 1515 from its weights at half the
-# learning rate: the step counts its time budgets gave), so that they differ from it - the `global`
-# row - in the CEC mode only. The sparse models use its two time budgets (6000 s, then 2400 s; capped at
-# 20 epochs of the small sparse train split), PointPillars one 5640 s run (capped at 20 epochs).
-# Each run writes runs/<name>/; a run with
-# a final.safetensors is skipped, one with a last checkpoint is resumed (the schedule's horizon was
-# fixed when it started), so a lane killed at the end of a session continues where it stopped when it
-# is started again. Run two lanes at a time on a 2-core machine, one thread each. The script does not
-# copy into the package: `cp runs/<name>[_s2]/final.safetensors src/letvic/assets/models/<name>.safetensors`.
+# LANE: pointpillars-a (vehicle, intermediate), pointpillars-b (early, late), main-a (letvic_small),
+# main-b (letv_small), cec-a (letvic_small_cec_none, _predicted), cec-b (letvic_small_cec_per_query),
+# sparse-a (letvic_small_sparse), sparse-b (letv_small_sparse). letvic_small_cec_global is letvic_small
+# (GLOBAL is the default CEC mode): copy it. Two lanes at a time on 2 cores, e.g.
+#   nohup bash benchmarks/train_suite_models.sh main-a cec-a sparse-a > runs/lane_a.log 2>&1 &
+#   nohup bash benchmarks/train_suite_models.sh pointpillars-b main-b cec-b sparse-b > runs/lane_b.log 2>&1 &
+#
+# Every model gets the CPU budget of the shipped LET-VIC `small` model (about 94 min at one thread).
+# LET-VIC / LET-V models train in its two stages, sized in steps so that machine load cannot change
+# them: a first cosine, then a second from its weights at half the learning rate - 1667 + 1515 steps
+# of 3-frame clips for LET-VIC, 2527 + 2195 for LET-V (the horizons its 6000 s + 2400 s budgets gave,
+# runs/letvic_small*/log.jsonl "budget" records); the CEC and sparse variants repeat their model's
+# steps, so that each differs from it in one thing. PointPillars trains in one 5640 s run (capped at
+# 20 epochs; late fusion: the horizon intermediate's budget gave).
+#
+# Each run writes runs/<name>/ (and its output to runs/<name>.log); a run with a final.safetensors is
+# skipped, one with a last checkpoint is resumed (the schedule's horizon was fixed when it started), so
+# a lane killed at the end of a session continues where it stopped when it is started again. The
+# script does not copy into the package: `cp runs/<name>[_s2]/final.safetensors src/letvic/assets/models/<name>.safetensors`.
 #
 # Environment: DATA (default /work/data/sim_benchmark), SPARSE_DATA (default /work/data/sim_sparse,
 # simulated with `letvic simulate --preset sparse` when missing), RUNS (default runs).
@@ -54,13 +63,16 @@ letvic_two_stage() {
     train "${name}_s2" "$data" --preset small $stage2 --set optim.lr=5e-4 --set optim.warmup_iters=50 \
         --set checkpoint_every=200 --set init_from="$RUNS/$name/final.safetensors" "$@"
 }
-# the steps letvic_small's budgets gave (runs/letvic_small*/log.jsonl "budget" records)
-CEC_STEPS=("--set max_iters=1667 --set time_budget_s=0" "--set max_iters=1515 --set time_budget_s=0")
-BUDGETS=("--set time_budget_s=6000" "--set time_budget_s=2400")
+VIC_STEPS=("--set max_iters=1667 --set time_budget_s=0" "--set max_iters=1515 --set time_budget_s=0")
+V_STEPS=("--set max_iters=2527 --set time_budget_s=0" "--set max_iters=2195 --set time_budget_s=0")
+LETV=(--set model.use_infrastructure=false)
 
+# pointpillars FUSION [ARGS...]
 pointpillars() {
-    train "pointpillars_small_$1" "$DATA" --model pointpillars --fusion "$1" --preset small \
-        --set time_budget_s=5640 --set checkpoint_every=500 --set log_every=100
+    local fusion=$1
+    shift
+    train "pointpillars_small_$fusion" "$DATA" --model pointpillars --fusion "$fusion" --preset small \
+        --set checkpoint_every=500 --set log_every=100 "$@"
 }
 
 sparse_data() {
@@ -74,14 +86,21 @@ sparse_data() {
 
 for lane in "$@"; do
     case "$lane" in
-        pointpillars-a) pointpillars vehicle; pointpillars intermediate ;;
-        pointpillars-b) pointpillars early; pointpillars late ;;
-        cec-a) letvic_two_stage letvic_small_cec_none "$DATA" "${CEC_STEPS[@]}" --set model.encoder.cec=none
-               letvic_two_stage letvic_small_cec_predicted "$DATA" "${CEC_STEPS[@]}" --set model.encoder.cec=predicted ;;
-        cec-b) letvic_two_stage letvic_small_cec_per_query "$DATA" "${CEC_STEPS[@]}" --set model.encoder.cec=per_query ;;
-        sparse) sparse_data
-                letvic_two_stage letv_small_sparse "$SPARSE_DATA" "${BUDGETS[@]}" --set model.use_infrastructure=false
-                letvic_two_stage letvic_small_sparse "$SPARSE_DATA" "${BUDGETS[@]}" ;;
-        *) echo "unknown lane $lane (expected pointpillars-a pointpillars-b cec-a cec-b sparse)" >&2; exit 2 ;;
+        pointpillars-a) pointpillars vehicle --set time_budget_s=5640
+                        pointpillars intermediate --set time_budget_s=5640 ;;
+        # late costs what intermediate costs per step: its horizon is the one intermediate's budget gave
+        # (runs/pointpillars_small_intermediate/log.jsonl "budget"), so machine load cannot shorten it
+        pointpillars-b) pointpillars early --set time_budget_s=5640
+                        pointpillars late --set max_iters=27728 --set time_budget_s=0 ;;
+        main-a) letvic_two_stage letvic_small "$DATA" "${VIC_STEPS[@]}" ;;
+        main-b) letvic_two_stage letv_small "$DATA" "${V_STEPS[@]}" "${LETV[@]}" ;;
+        cec-a) letvic_two_stage letvic_small_cec_none "$DATA" "${VIC_STEPS[@]}" --set model.encoder.cec=none
+               letvic_two_stage letvic_small_cec_predicted "$DATA" "${VIC_STEPS[@]}" --set model.encoder.cec=predicted ;;
+        cec-b) letvic_two_stage letvic_small_cec_per_query "$DATA" "${VIC_STEPS[@]}" --set model.encoder.cec=per_query ;;
+        sparse-a) sparse_data
+                  letvic_two_stage letvic_small_sparse "$SPARSE_DATA" "${VIC_STEPS[@]}" ;;
+        sparse-b) sparse_data
+                  letvic_two_stage letv_small_sparse "$SPARSE_DATA" "${V_STEPS[@]}" "${LETV[@]}" ;;
+        *) echo "unknown lane $lane (expected pointpillars-a pointpillars-b main-a main-b cec-a cec-b sparse-a sparse-b)" >&2; exit 2 ;;
     esac
 done

@@ -141,3 +141,11 @@ def test_final_validation_is_logged(tmp_path):
     none = train(FIXTURE, tmp_path / "n", TrainConfig.for_preset("tiny", [
         "clips.length=2", "num_workers=0", "max_iters=1", "val_split=test"]), progress=False)
     assert none.val_metrics is None  # the fixture's test split is empty: not validated, no crash
+
+
+def test_presets_backbone_learning_rate():
+    # the released x0.1 is kept for the paper preset; small trains its backbone from scratch at full rate
+    assert TrainConfig.for_preset("paper").optim.backbone_lr_mult == 0.1
+    small = TrainConfig.for_preset("small")
+    assert small.optim.backbone_lr_mult == 1.0 and small.optim.lr == 1e-3
+    assert TrainConfig.for_preset("small", ["optim.backbone_lr_mult=0.1"]).optim.backbone_lr_mult == 0.1

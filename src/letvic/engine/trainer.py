@@ -109,7 +109,9 @@ class TrainConfig:
         if name == "tiny":
             cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=10), checkpoint_every=50)
         elif name == "small":
-            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100))
+            # trained from scratch: the released x0.1 for a (pretrained) backbone slows it down
+            # (docs/training.md "Backbone learning rate")
+            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100, backbone_lr_mult=1.0))
         return apply_overrides(cfg, list(overrides))
 
     @classmethod
