@@ -65,7 +65,10 @@ def test_all_suites_write_every_output(first_run):
     vic, v = costs["letvic_tiny"], costs["letv_tiny"]
     assert vic.parameters > 0 and vic.macs > v.macs > 0
     assert vic.sent_bytes_fp32 == 2 * vic.sent_bytes_fp16 > 0 and v.sent_bytes_fp32 == 0
-    assert vic.raw_points_bytes > 0 and vic.peak_memory_mb is not None and vic.ms_per_frame > 0
+    assert vic.raw_points_bytes > 0 and vic.ms_per_frame > 0
+    # measured in a fresh process: the model and its activations, not 0 after earlier stages' peaks
+    assert all(c.peak_memory_mb is not None and c.peak_memory_mb > 1.0 for c in costs.values()), \
+        {c.model: c.peak_memory_mb for c in costs.values()}
     early, mid = costs["pointpillars_tiny_early"], costs["pointpillars_tiny_intermediate"]
     assert early.sent_bytes_fp32 == pytest.approx(early.raw_points_bytes, rel=0.5)  # early fusion sends the points
     assert mid.sent_bytes_fp32 > 0 and costs["pointpillars_tiny_vehicle"].sent_bytes_fp32 == 0

@@ -4,10 +4,11 @@
   synthetic cooperative frame (LET-VIC / LET-V); for PointPillars torch's FLOP counter around one
   ``detect`` (None when it cannot count it).
 - inference ms per frame: from the tracking run at the first latency on the main data.
-- peak memory: while ``cost_frames`` real frames run. CUDA: ``torch.cuda.max_memory_allocated``
-  after a reset. CPU: growth of the peak resident set size (Linux ``VmHWM``, reset through
-  ``/proc/self/clear_refs``; where that reset is not allowed, the growth of the process's all-time
-  peak, which can read 0 when an earlier stage peaked higher).
+- peak memory: loading the model and running ``cost_frames`` real frames. CPU: in a fresh process
+  (``spawn``), the growth of its peak resident set size (Linux ``VmHWM``) over the size after the
+  imports - weights, activations and the allocator's pools, without what earlier stages of the suite
+  left behind (one thread). CUDA: ``torch.cuda.max_memory_allocated`` over the frames (weights
+  included), after a reset.
 - bytes sent: what the vehicle receives per frame from the infrastructure. LET-VIC: the
   infrastructure side's multi-level BEV feature maps (``LETVIC.side_features``) that VIC
   cross-attention samples, at float32 and float16; LET-V and PointPillars (vehicle): 0; early fusion:
@@ -28,7 +29,7 @@ from letvic.suite.config import ModelEntry, ModelKind
 from letvic.suite.datasets import SuiteDataset
 from letvic.suite.rows import CostRow
 
-COST_VERSION = 1
+COST_VERSION = 2
 _BOX_VALUES = 9  # centre (3), size (3), yaw, score, class
 
 
@@ -43,20 +44,15 @@ def _rss_kib(field: str) -> int | None:
 
 
 class PeakMemory:
-    """Context manager measuring peak memory growth (MiB) of the block on ``device``; ``.mib`` after."""
+    """Context manager: growth (MiB) of this process's peak resident set size over the block (Linux
+    ``VmHWM``, reset through ``/proc/self/clear_refs`` where allowed); ``.mib`` after, None without
+    ``/proc``. In a long-lived process memory freed earlier is reused without growth: measure in a fresh
+    one (:func:`peak_memory_mib`)."""
 
-    def __init__(self, device) -> None:
-        self.device = device
+    def __init__(self) -> None:
         self.mib: float | None = None
 
     def __enter__(self) -> PeakMemory:
-        import torch
-
-        if self.device.type == "cuda":
-            torch.cuda.synchronize(self.device)
-            torch.cuda.reset_peak_memory_stats(self.device)
-            self._base = torch.cuda.memory_allocated(self.device)
-            return self
         try:
             Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS
         except OSError:
@@ -65,12 +61,6 @@ class PeakMemory:
         return self
 
     def __exit__(self, *exc) -> None:
-        import torch
-
-        if self.device.type == "cuda":
-            torch.cuda.synchronize(self.device)
-            self.mib = (torch.cuda.max_memory_allocated(self.device) - self._base) / 2**20
-            return
         peak = _rss_kib("VmHWM")
         if peak is not None and self._base is not None:
             self.mib = max(0, peak - self._base) / 1024.0
@@ -91,23 +81,73 @@ def _frames(dataset: SuiteDataset, split: str, n: int) -> list:
     return out or [ds[0]]
 
 
+def run_frames(entry: ModelEntry, model, frames: list) -> None:
+    """Inference over ``frames`` as the tracking stage runs it (LET-VIC: one track state through the
+    frames; PointPillars: ``detect`` per frame), without gradients."""
+    import torch
+
+    with torch.no_grad():
+        if entry.kind is ModelKind.POINTPILLARS:
+            model.eval()
+            for frame in frames:
+                model.detect(frame)
+            return
+        from letvic.models.lifecycle import Lifecycle
+
+        model.eval()
+        state, lifecycle = model.initial_state(), Lifecycle(model.cfg.tracking)
+        for frame in frames:
+            state = model.step(frame, state, lifecycle).state
+
+
+def _peak_memory_child(entry: ModelEntry, checkpoint: str, frames: list) -> float | None:
+    """In a fresh process: peak RSS growth (MiB) from after the imports through load + inference."""
+    import torch  # noqa: F401 - imported before the baseline: its size is not the model's
+
+    import letvic.baselines.pipeline  # noqa: F401
+    import letvic.engine.trainer  # noqa: F401
+    from letvic.suite.tracking import load_runner
+
+    torch.set_num_threads(1)
+    with PeakMemory() as mem:
+        run_frames(entry, load_runner(entry, Path(checkpoint), "cpu"), frames)
+    return mem.mib
+
+
+def peak_memory_mib(entry: ModelEntry, checkpoint: Path, get_model, frames: list, device) -> float | None:
+    """Peak memory (MiB) of ``entry``'s model running ``frames`` (see the module docstring); None where
+    it cannot be measured (no ``/proc``, no child process allowed)."""
+    if device.type == "cuda":
+        import torch
+
+        model = get_model()
+        torch.cuda.synchronize(device)
+        torch.cuda.reset_peak_memory_stats(device)
+        run_frames(entry, model, frames)
+        torch.cuda.synchronize(device)
+        return torch.cuda.max_memory_allocated(device) / 2**20
+    if _rss_kib("VmHWM") is None:
+        return None
+    import concurrent.futures
+    import multiprocessing
+
+    try:
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return pool.submit(_peak_memory_child, entry, str(checkpoint), frames).result()
+    except (OSError, concurrent.futures.process.BrokenProcessPool):
+        return None
+
+
 def _letvic_cost(model, frames: list, device, row: CostRow) -> None:
     from letvic.models.complexity import count_macs, synthetic_frame
-    from letvic.models.lifecycle import Lifecycle
 
     row.macs = int(count_macs(model, synthetic_frame(model.cfg)).total)
-    state = model.initial_state()
-    lifecycle = Lifecycle(model.cfg.tracking)
     model.eval()
     import torch
 
     with torch.no_grad():
-        sides = model.side_features(model.prepare(frames[0], state, with_gt=False))
+        sides = model.side_features(model.prepare(frames[0], model.initial_state(), with_gt=False))
         numel = sum(t.numel() for side in sides[1:] for t in side.levels)
-        with PeakMemory(device) as mem:
-            for frame in frames:
-                state = model.step(frame, state, lifecycle).state
-    row.peak_memory_mb = mem.mib
     row.sent_bytes_fp32, row.sent_bytes_fp16 = 4.0 * numel, 2.0 * numel
     row.what_is_sent = (f"infrastructure BEV features, {len(sides[1].levels)} levels" if len(sides) > 1
                         else "nothing (vehicle only)")
@@ -155,13 +195,9 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
             except Exception:  # noqa: BLE001 - a model the counter cannot trace: MACs unknown
                 row.macs = None
             trunk_calls = list(outputs)
-            with PeakMemory(device) as mem:
-                for frame in frames:
-                    detector.detect(frame)
     finally:
         for h in hooks:
             h.remove()
-    row.peak_memory_mb = mem.mib
     inf_points = float(sum(len(f.infrastructure.points) for f in frames if f.infrastructure is not None)
                        / max(1, len(frames)))
     match entry.fusion:
@@ -181,9 +217,10 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: C
             row.sent_bytes_fp32, row.sent_bytes_fp16, row.what_is_sent = 0.0, 0.0, "nothing (vehicle only)"
 
 
-def cost_stage(entry: ModelEntry, checkpoint_sha256: str, get_model, dataset: SuiteDataset, split: str,
-               ms_per_frame: float | None, out: Path, device, frames: int, log: StageLog) -> CostRow:
-    """The :class:`CostRow` of ``entry`` (cached in ``out/cost/<name>/cost.json``)."""
+def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_model, dataset: SuiteDataset,
+               split: str, ms_per_frame: float | None, out: Path, device, frames: int, log: StageLog) -> CostRow:
+    """The :class:`CostRow` of ``entry`` (cached in ``out/cost/<name>/cost.json``); ``checkpoint`` is
+    its weights file (the CPU memory measurement loads it in a fresh process)."""
     folder = out / "cost" / entry.name
     key = stage_key("cost", COST_VERSION, checkpoint=checkpoint_sha256, data=dataset.key, split=split,
                     device=str(device), frames=int(frames), ms_per_frame=ms_per_frame)
@@ -202,6 +239,7 @@ def cost_stage(entry: ModelEntry, checkpoint_sha256: str, get_model, dataset: Su
         _pointpillars_cost(entry, model, sample, device, row)
     else:
         _letvic_cost(model, sample, device, row)
+    row.peak_memory_mb = peak_memory_mib(entry, checkpoint, get_model, sample, device)
     folder.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row.to_json(), indent=2))
     mark_done(folder, "cost", key, checkpoint=checkpoint_sha256, device=str(device))

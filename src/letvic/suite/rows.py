@@ -67,8 +67,9 @@ class CostRow:
         parameters: trainable + frozen parameter count. macs: multiply-accumulates per frame (None:
             not countable for this model).
         ms_per_frame: inference time per frame on ``device`` (tracking run at the first latency).
-        peak_memory_mb: peak memory growth while running frames (CPU: resident set size; CUDA:
-            ``torch.cuda.max_memory_allocated``), MiB.
+        peak_memory_mb: peak memory of loading the model and running frames, MiB (CPU: resident set
+            growth of a fresh process; CUDA: ``torch.cuda.max_memory_allocated``; see
+            :mod:`letvic.suite.cost`).
         sent_bytes_fp32, sent_bytes_fp16: bytes per frame the infrastructure sends (its BEV feature
             maps the vehicle consumes; raw points for early fusion; boxes for late fusion; 0 vehicle-only).
         raw_points_bytes: the raw infrastructure point cloud per frame (N x 4 float32), mean over frames.

@@ -156,7 +156,7 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
             continue
         track = tracks.get((entry.name, primary, first_ms))
         try:
-            costs.append(cost_stage(entry, ckpt.sha256, getter(entry), datasets[primary], cfg.split,
+            costs.append(cost_stage(entry, ckpt.path, ckpt.sha256, getter(entry), datasets[primary], cfg.split,
                                     track.ms_per_frame if track else None, out, device, cfg.cost_frames, log))
         except CheckpointLoadError as exc:
             checkpoints[entry.name] = replace(ckpt, status=str(exc))
