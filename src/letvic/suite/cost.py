@@ -86,15 +86,14 @@ def run_frames(entry: ModelEntry, model, frames: list) -> None:
     frames; PointPillars: ``detect`` per frame), without gradients."""
     import torch
 
+    model.eval()
     with torch.no_grad():
         if entry.kind is ModelKind.POINTPILLARS:
-            model.eval()
             for frame in frames:
                 model.detect(frame)
             return
         from letvic.models.lifecycle import Lifecycle
 
-        model.eval()
         state, lifecycle = model.initial_state(), Lifecycle(model.cfg.tracking)
         for frame in frames:
             state = model.step(frame, state, lifecycle).state
@@ -138,7 +137,7 @@ def peak_memory_mib(entry: ModelEntry, checkpoint: Path, get_model, frames: list
         return None
 
 
-def _letvic_cost(model, frames: list, device, row: CostRow) -> None:
+def _letvic_cost(model, frames: list, row: CostRow) -> None:
     from letvic.models.complexity import count_macs, synthetic_frame
 
     row.macs = int(count_macs(model, synthetic_frame(model.cfg)).total)
@@ -172,7 +171,7 @@ def _late_infrastructure_boxes(detector, frames: list) -> float:
     return float(sum(counts)) / max(1, len(frames))
 
 
-def _pointpillars_cost(entry: ModelEntry, detector, frames: list, device, row: CostRow) -> None:
+def _pointpillars_cost(entry: ModelEntry, detector, frames: list, row: CostRow) -> None:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -236,9 +235,9 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
     row.raw_points_bytes = 16.0 * sum(len(f.infrastructure.points) for f in sample if f.infrastructure is not None) \
         / max(1, sum(f.infrastructure is not None for f in sample))
     if entry.kind is ModelKind.POINTPILLARS:
-        _pointpillars_cost(entry, model, sample, device, row)
+        _pointpillars_cost(entry, model, sample, row)
     else:
-        _letvic_cost(model, sample, device, row)
+        _letvic_cost(model, sample, row)
     row.peak_memory_mb = peak_memory_mib(entry, checkpoint, get_model, sample, device)
     folder.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row.to_json(), indent=2))
