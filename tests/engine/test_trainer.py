@@ -57,12 +57,19 @@ def test_resume_continues_identically(tmp_path):
     full = train(FIXTURE, tmp_path / "full", _cfg(["max_iters=4"]), progress=False)
     part = train(FIXTURE, tmp_path / "part", _cfg(["max_iters=4"]), progress=False, stop_after=2)
     assert part.steps == 2 and not (tmp_path / "part" / "final.safetensors").exists()
+    _, first = load_weights(tmp_path / "part" / "last.safetensors")
     resumed = train(FIXTURE, tmp_path / "part", _cfg(), resume=True, progress=False)
     assert resumed.steps == 4
     assert resumed.losses == pytest.approx(full.losses, rel=1e-6, abs=1e-6)
     a, b = full.model.state_dict(), resumed.model.state_dict()
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-5, atol=1e-6, msg=k)
+    # provenance: what trained it, for how long over both calls, under which horizon
+    _, final = load_weights(resumed.final_weights)
+    assert final["step"] == 4 and final["training"]["horizon"] == 4 and final["training"]["max_iters"] == 4
+    assert final["training"]["hardware"].startswith("CPU") and final["training"]["time_budget_s"] == 0.0
+    assert first["step"] == 2 and first["training"]["seconds"] > 0
+    assert final["training"]["seconds"] >= first["training"]["seconds"] + 0.9 * resumed.seconds - 0.1
 
 
 def test_resume_without_run_is_a_clear_error(tmp_path):

@@ -31,7 +31,8 @@ def test_resume_shipped_and_not_available(tmp_path):
     log = StageLog(quiet=True)
     info = resolve_checkpoint(entry, replace(cfg, train=True), datasets, log)
     assert info.available and info.source == "trained" and info.steps == 2  # resumed, not restarted
-    assert info.path == run_dir / "final.safetensors" and info.budget_s == 300.0 and info.hardware
+    assert info.path == run_dir / "final.safetensors" and info.budget_s == 300.0 and info.hardware.startswith("CPU")
+    assert info.train_s is not None and info.train_s > 0
     assert "resumed" in log.records[-1].what and not log.records[-1].cached
 
     again = StageLog(quiet=True)

@@ -30,6 +30,7 @@ from letvic.data.spd_reader import SPDDataset
 from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
+from letvic.engine.hardware import hardware_name
 from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler
 from letvic.engine.run_log import RunLog
 from letvic.errors import ConfigError, LetvicError
@@ -271,7 +272,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     optimizer = build_optimizer(model.named_parameters(), cfg.optim)
     scheduler = build_scheduler(optimizer, lambda: total, cfg.optim)
 
-    step, epoch, pos, losses = 0, 0, 0, []
+    step, epoch, pos, losses, seconds_before = 0, 0, 0, [], 0.0
     if resume:
         tensors, _ = load_weights(out / "last.safetensors")
         model.load_state_dict(tensors)
@@ -280,19 +281,27 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         scheduler.load_state_dict(st["scheduler"])
         _set_rng_state(st["rng"])
         step, epoch, pos, losses = st["step"], st["epoch"], st["position"], list(st["losses"])
-        total = st["total"]
+        total, seconds_before = st["total"], float(st.get("seconds", 0.0))
     log = RunLog(out, enabled=info.is_main)
     if info.is_main:
         (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2))
 
+    hardware = hardware_name(info.device, info.world_size)
+
     def checkpoint(name: str) -> Path:
         path = out / f"{name}.safetensors"
         if info.is_main:
-            save_weights(path, model.state_dict(), description | {"preset": cfg.preset, "step": step})
+            seconds = seconds_before + time.perf_counter() - start_time  # training wall time over all calls
+            provenance = {"hardware": hardware, "horizon": total, "time_budget_s": cfg.time_budget_s,
+                          "max_iters": cfg.max_iters, "seconds": round(seconds, 1),
+                          "init_from": Path(cfg.init_from).name if cfg.init_from else ""}
+            save_weights(path, model.state_dict(),
+                         description | {"preset": cfg.preset, "step": step, "training": provenance})
             if name == "last":
                 save_training_state(out / "last.state.pt", {
                     "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": _rng_state(),
-                    "step": step, "epoch": epoch, "position": pos, "losses": losses, "total": total})
+                    "step": step, "epoch": epoch, "position": pos, "losses": losses, "total": total,
+                    "seconds": seconds})
         return path
 
     start_time, done_this_call, val_metrics = time.perf_counter(), 0, None

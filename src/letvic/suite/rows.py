@@ -25,7 +25,8 @@ class ResultRow:
         mAP ... IDS: metrics (mean over classes, and ``_car`` for the car class); None when not available.
         ms_per_frame: model time per frame (s of the tracking run, without data reading).
         frames, vehicle_only_frames: frames tracked and those without an infrastructure sweep.
-        checkpoint_sha256, steps, budget_s, hardware: what produced the checkpoint (where known).
+        checkpoint_sha256, steps, budget_s, train_s, hardware: what produced the checkpoint (where known;
+            :class:`letvic.suite.training.CheckpointInfo`).
     """
 
     suite: str
@@ -48,6 +49,7 @@ class ResultRow:
     checkpoint_sha256: str = ""
     steps: int | None = None
     budget_s: float | None = None
+    train_s: float | None = None
     hardware: str = ""
 
     @property

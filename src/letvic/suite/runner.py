@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from letvic.engine.hardware import hardware_name
 from letvic.errors import LetvicError
 from letvic.suite.cache import StageLog
 from letvic.suite.config import DataKind, ModelEntry, Suite, SuiteConfig
@@ -35,7 +36,7 @@ from letvic.suite.plots import plot_metrics_vs_latency
 from letvic.suite.rows import CostRow, ResultRow
 from letvic.suite.tables import render_markdown
 from letvic.suite.tracking import TrackOutput, load_runner, track_stage
-from letvic.suite.training import CheckpointInfo, hardware_name, resolve_checkpoint
+from letvic.suite.training import CheckpointInfo, resolve_checkpoint
 from letvic.suite.visual import VisualModel, visual_stage
 
 #: datasets each suite evaluates on (the first is its primary one: cost, visual)
@@ -78,7 +79,8 @@ def panel_title(entry: ModelEntry) -> str:
 
 def _row(entry: ModelEntry, dataset: DataKind, ms: int, ckpt: CheckpointInfo, status: str = "ok") -> ResultRow:
     return ResultRow(entry.suite.value, entry.name, entry.display, dataset.value, int(ms), status,
-                     checkpoint_sha256=ckpt.sha256, steps=ckpt.steps, budget_s=ckpt.budget_s, hardware=ckpt.hardware)
+                     checkpoint_sha256=ckpt.sha256, steps=ckpt.steps, budget_s=ckpt.budget_s, train_s=ckpt.train_s,
+                     hardware=ckpt.hardware)
 
 
 def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:

@@ -110,10 +110,14 @@ def _kib(v) -> str:
 
 
 def checkpoint_table(checkpoints: dict[str, dict], displays: dict[str, str]) -> list[str]:
+    def minutes(seconds):
+        return fmt(seconds / 60.0 if seconds else None, 0)  # a 0 budget: the run was sized in steps
+
     body = [[displays.get(name, name), name, c["status"], c["source"] or "-", fmt(c["steps"], 0),
-             fmt(c["budget_s"] / 60.0 if c["budget_s"] is not None else None, 0), c["hardware"] or "-",
-             (c["sha256"] or "-")[:12]] for name, c in checkpoints.items()]
-    return _table(["model", "checkpoint", "status", "source", "steps", "budget min", "trained on", "sha256"], body)
+             minutes(c["budget_s"]), minutes(c.get("train_s")), c["hardware"] or "-", (c["sha256"] or "-")[:12]]
+            for name, c in checkpoints.items()]
+    return _table(["model", "checkpoint", "status", "source", "steps", "budget min", "trained min", "trained on",
+                   "sha256"], body)
 
 
 def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: dict[str, dict],

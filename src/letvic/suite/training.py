@@ -7,14 +7,13 @@ with :func:`letvic.engine.trainer.train` under the per-model time budget into ``
 (run with --train)" - a row in the tables, never a crash. The trained checkpoint is not copied into
 the package: copy ``final.safetensors`` to ``<assets>/<name>.safetensors`` to ship it.
 
-What produced a checkpoint (steps, budget, hardware) is read from its metadata and the run folder
-where present and reported with every row.
+What produced a checkpoint (steps, budget, training time, hardware) is read from its metadata (the
+trainer's ``training`` record) and reported with every row.
 """
 
 from __future__ import annotations
 
 import json
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,6 @@ from letvic.suite.config import DataKind, ModelEntry, ModelKind, SuiteConfig
 from letvic.suite.datasets import SuiteDataset
 
 NOT_AVAILABLE = "not available (run with --train)"
-TRAIN_RECORD = "suite_train.json"
 
 
 @dataclass(frozen=True)
@@ -37,8 +35,11 @@ class CheckpointInfo:
         source: "shipped", "trained" (a suite run folder) or "" (none).
         status: "" when available, else why not (shown in the tables).
         steps: optimiser steps from the checkpoint metadata (None: unknown).
-        budget_s: training time budget (seconds) from the run folder / metadata (None: unknown).
-        hardware: what trained it, where recorded ("" unknown).
+        budget_s: the run's time budget (seconds; 0: sized in steps; None: unknown).
+        train_s: training wall time over all calls of the run (seconds; None: unknown).
+        hardware: what trained it ("" unknown).
+        The last three come from the checkpoint's ``training`` metadata, which checkpoints written
+        before the trainer recorded it lack.
     """
 
     path: Path | None
@@ -47,6 +48,7 @@ class CheckpointInfo:
     status: str = ""
     steps: int | None = None
     budget_s: float | None = None
+    train_s: float | None = None
     hardware: str = ""
 
     @property
@@ -56,27 +58,7 @@ class CheckpointInfo:
     def to_json(self) -> dict:
         return {"path": str(self.path) if self.path else None, "sha256": self.sha256, "source": self.source,
                 "status": self.status or "ok", "steps": self.steps, "budget_s": self.budget_s,
-                "hardware": self.hardware}
-
-
-def hardware_name(device: str = "auto") -> str:
-    """"CPU <model> (<n> threads)" or the CUDA device name."""
-    import torch
-
-    from letvic.engine.distributed import pick_device
-
-    dev = pick_device(device)
-    if dev.type == "cuda":
-        return f"GPU {torch.cuda.get_device_name(dev)}"
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"CPU {model} ({torch.get_num_threads()} threads)"
+                "train_s": self.train_s, "hardware": self.hardware}
 
 
 def checkpoint_metadata(path: Path) -> dict:
@@ -90,19 +72,13 @@ def checkpoint_metadata(path: Path) -> dict:
         return {}
 
 
-def _info(path: Path, source: str, run_dir: Path | None) -> CheckpointInfo:
+def _info(path: Path, source: str) -> CheckpointInfo:
     meta = checkpoint_metadata(path)
-    budget = meta.get("time_budget_s")
-    hardware = str(meta.get("hardware", ""))
-    if run_dir is not None:
-        cfg_file, record = run_dir / "config.json", run_dir / TRAIN_RECORD
-        if cfg_file.is_file():
-            budget = json.loads(cfg_file.read_text()).get("time_budget_s", budget)
-        if record.is_file():
-            hardware = json.loads(record.read_text()).get("hardware", hardware)
-    steps = meta.get("step")
+    training = meta.get("training") or {}
+    steps, budget, seconds = meta.get("step"), training.get("time_budget_s"), training.get("seconds")
     return CheckpointInfo(path, file_sha256(path), source, "", int(steps) if steps is not None else None,
-                          float(budget) if budget is not None else None, hardware)
+                          float(budget) if budget is not None else None,
+                          float(seconds) if seconds is not None else None, str(training.get("hardware", "")))
 
 
 def pipeline_missing() -> str:
@@ -120,12 +96,12 @@ def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataK
     if entry.kind is ModelKind.POINTPILLARS and (why := pipeline_missing()):
         return CheckpointInfo(None, status=why)
     if entry.checkpoint.is_file():
-        return _info(entry.checkpoint, "shipped", None)
+        return _info(entry.checkpoint, "shipped")
     run_dir = cfg.out / "train" / entry.name
     final = run_dir / "final.safetensors"
     if final.is_file():
         log.cached("train", entry.name)
-        return _info(final, "trained", run_dir)
+        return _info(final, "trained")
     if not cfg.train:
         return CheckpointInfo(None, status=NOT_AVAILABLE)
     data = datasets.get(entry.train_data)
@@ -146,11 +122,7 @@ def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataK
         log.ran("train", f"{entry.name} failed: {exc}", start)
         return CheckpointInfo(None, status=f"not available (training failed: {exc})")
     log.ran("train", f"{entry.name} ({'resumed, ' if resume else ''}{result.steps} steps)", start)
-    record = json.loads((run_dir / TRAIN_RECORD).read_text()) if (run_dir / TRAIN_RECORD).is_file() else {}
-    record.setdefault("hardware", hardware_name(cfg.device))
-    record["seconds"] = float(record.get("seconds", 0.0)) + (time.perf_counter() - start)
-    (run_dir / TRAIN_RECORD).write_text(json.dumps(record, indent=2))
     if not result.final_weights.is_file():
         return CheckpointInfo(None, status=f"not available (training stopped at step {result.steps}; "
                                             "re-run with --train to resume)")
-    return _info(result.final_weights, "trained", run_dir)
+    return _info(result.final_weights, "trained")
