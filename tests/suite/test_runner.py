@@ -92,6 +92,18 @@ def test_rerun_is_cached_and_a_new_latency_redoes_only_its_stages(first_run):
     assert len(changed.rows) == 3 and all(r.ok for r in changed.rows)
 
 
+def test_a_foreign_metrics_file_is_re_evaluated_not_a_crash(first_run):
+    cfg, report = first_run
+    one = replace(cfg, suites=(Suite.LATENCY,), models=("letvic_tiny",), latencies_ms=(0,))
+    metrics = next(cfg.out.glob("track/main/letvic_tiny/0ms/metrics.json"))
+    metrics.write_text(json.dumps({"protocol": "x", "mAP": 0.0}))  # e.g. `letvic evaluate --out` wrote it
+    again = run_benchmark(one, StageLog(quiet=True))
+    assert [(r.stage, r.what) for r in again.log.ran_stages() if r.stage != "visual"] \
+        == [("evaluate", "letvic_tiny on main @ 0 ms")]
+    before = next(r for r in report.rows if r.suite == "latency" and r.model == "letvic_tiny" and r.latency_ms == 0)
+    assert again.rows[0].mAP == before.mAP and "metrics" in json.loads(metrics.read_text())
+
+
 def test_missing_checkpoint_without_train_is_a_row_not_a_crash(first_run, tmp_path):
     cfg, report = first_run
     main_root = report.datasets[DataKind.MAIN.value].root

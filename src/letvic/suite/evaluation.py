@@ -43,6 +43,16 @@ def row_metrics(summary: dict) -> dict[str, float | None]:
             "MOTA": summary.get("MOTA"), "IDS": summary.get("IDS")}
 
 
+def _cached_metrics(path: Path) -> dict[str, float | None] | None:
+    """The row metrics in a ``metrics.json`` this stage wrote, or None when the file is missing or is
+    not one (e.g. overwritten by ``letvic evaluate --out``): the stage then runs again."""
+    try:
+        metrics = json.loads(path.read_text())["metrics"]
+        return {k: metrics.get(k) for k in METRICS}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
 def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthCache, log: StageLog,
                    what: str) -> dict[str, float | None]:
     """Metrics of a tracked run (``METRICS`` keys), from ``metrics.json`` when its key matches."""
@@ -50,9 +60,9 @@ def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthC
 
     key = stage_key("evaluate", EVALUATE_VERSION, track=track.key, protocol=SPD_NUSCENES_V1.name)
     out = track.folder / "metrics.json"
-    if is_fresh(track.folder, "evaluate", key) and out.is_file():
+    if is_fresh(track.folder, "evaluate", key) and (cached := _cached_metrics(out)) is not None:
         log.cached("evaluate", what)
-        return {k: json.loads(out.read_text())["metrics"].get(k) for k in METRICS}
+        return cached
     from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json
     from letvic.eval.results import read_results
 
