@@ -5,10 +5,12 @@
 #
 # LANE: pointpillars-a (vehicle, intermediate), pointpillars-b (early, late), main-a (letvic_small),
 # main-b (letv_small), cec-a (letvic_small_cec_none, _predicted), cec-b (letvic_small_cec_per_query),
-# sparse-a (letvic_small_sparse), sparse-b (letv_small_sparse). letvic_small_cec_global is letvic_small
-# (GLOBAL is the default CEC mode): copy it. Two lanes at a time on 2 cores, e.g.
-#   nohup bash benchmarks/train_suite_models.sh main-a cec-a sparse-a > runs/lane_a.log 2>&1 &
-#   nohup bash benchmarks/train_suite_models.sh pointpillars-b main-b cec-b sparse-b > runs/lane_b.log 2>&1 &
+# sparse-a (letvic_small_sparse), sparse-b (letv_small_sparse), or all (every lane, longest models
+# first). letvic_small_cec_global is letvic_small (GLOBAL is the default CEC mode): copy it.
+# A model is trained under a lock (runs/<name>.lock): a lane skips a model another lane is training,
+# so on 2 cores two processes of `all` share the work:
+#   nohup bash benchmarks/train_suite_models.sh all > runs/lane_a.log 2>&1 &
+#   nohup bash benchmarks/train_suite_models.sh all > runs/lane_b.log 2>&1 &
 #
 # Every model gets the CPU budget of the shipped LET-VIC `small` model (about 94 min at one thread).
 # LET-VIC / LET-V models train in its two stages, sized in steps so that machine load cannot change
@@ -52,9 +54,27 @@ train() {
     echo "[$(date +%T)] $name: done"
 }
 
+# exclusive NAME COMMAND...: run COMMAND holding runs/NAME.lock (its training processes inherit it), or
+# skip it when another lane holds the lock
+exclusive() {
+    local name=$1 fd
+    shift
+    mkdir -p "$RUNS"
+    exec {fd}>"$RUNS/$name.lock"
+    if flock -n "$fd"; then
+        "$@"
+    else
+        echo "[$(date +%T)] $name: another lane is training it, skipped"
+    fi
+    exec {fd}>&-
+}
+
 # letvic_two_stage NAME DATA STAGE1 STAGE2 ARGS...: stage 1 into runs/NAME, stage 2 (from its weights, at
 # half the learning rate) into runs/NAME_s2; STAGE1 / STAGE2 are --set lists that size each schedule
 letvic_two_stage() {
+    exclusive "$1" _letvic_two_stage "$@"
+}
+_letvic_two_stage() {
     local name=$1 data=$2 stage1=$3 stage2=$4
     shift 4
     # shellcheck disable=SC2086 # the stage lists are meant to split into words
@@ -71,8 +91,8 @@ LETV=(--set model.use_infrastructure=false)
 pointpillars() {
     local fusion=$1
     shift
-    train "pointpillars_small_$fusion" "$DATA" --model pointpillars --fusion "$fusion" --preset small \
-        --set checkpoint_every=500 --set log_every=100 "$@"
+    exclusive "pointpillars_small_$fusion" train "pointpillars_small_$fusion" "$DATA" --model pointpillars \
+        --fusion "$fusion" --preset small --set checkpoint_every=500 --set log_every=100 "$@"
 }
 
 sparse_data() {
@@ -84,7 +104,15 @@ sparse_data() {
     ) 9>"$SPARSE_DATA.lock"
 }
 
+LANES=()
 for lane in "$@"; do
+    if [[ "$lane" == all ]]; then
+        LANES+=(main-b main-a sparse-b cec-a cec-b sparse-a pointpillars-a pointpillars-b)
+    else
+        LANES+=("$lane")
+    fi
+done
+for lane in "${LANES[@]}"; do
     case "$lane" in
         pointpillars-a) pointpillars vehicle --set time_budget_s=5640
                         pointpillars intermediate --set time_budget_s=5640 ;;
@@ -101,6 +129,6 @@ for lane in "$@"; do
                   letvic_two_stage letvic_small_sparse "$SPARSE_DATA" "${VIC_STEPS[@]}" ;;
         sparse-b) sparse_data
                   letvic_two_stage letv_small_sparse "$SPARSE_DATA" "${V_STEPS[@]}" "${LETV[@]}" ;;
-        *) echo "unknown lane $lane (expected pointpillars-a pointpillars-b main-a main-b cec-a cec-b sparse-a sparse-b)" >&2; exit 2 ;;
+        *) echo "unknown lane $lane (expected pointpillars-a pointpillars-b main-a main-b cec-a cec-b sparse-a sparse-b all)" >&2; exit 2 ;;
     esac
 done

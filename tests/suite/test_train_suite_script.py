@@ -3,6 +3,7 @@ lane starts, that a finished run is skipped, that an interrupted one is resumed.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import stat
@@ -82,3 +83,21 @@ def test_unknown_lane_is_refused(tmp_path):
     with pytest.raises(subprocess.CalledProcessError) as err:
         _run(tmp_path, "cec")
     assert "unknown lane cec" in err.value.stderr
+
+
+def test_a_model_another_lane_holds_is_skipped(tmp_path):
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    with open(runs / "letvic_small_cec_per_query.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # what flock(1) in the other lane takes
+        assert _run(tmp_path, "cec-b") == []
+    assert len(_run(tmp_path, "cec-b")) == 2  # lock released: this lane trains it
+
+
+def test_all_lane_trains_every_model_once(tmp_path):
+    calls = _run(tmp_path, "all")
+    outs = [c.split("--out ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")]
+    assert len(outs) == len(set(outs)) == 4 + 2 * 7  # 4 PointPillars, 7 two-stage LET-VIC / LET-V models
+    assert outs[:2] == ["letv_small", "letv_small_s2"]  # longest first
+    assert {"letvic_small_cec_none_s2", "letvic_small_cec_predicted_s2", "letv_small_sparse_s2",
+            "pointpillars_small_late"} <= set(outs)
