@@ -182,7 +182,8 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
 
     hardware = hardware_name(cfg.device)
     header = {"hardware": hardware, "device": str(device),
-              "training budget per model": f"{cfg.budget_min:g} min" + ("" if cfg.train else " (no --train)"),
+              "training": (f"--train, {cfg.budget_min:g} min per missing model" if cfg.train
+                           else "none here (the Checkpoints table says how each was trained)"),
               "split": cfg.split, "latencies (ms)": ", ".join(str(x) for x in cfg.latencies_ms)}
     for kind, d in datasets.items():
         header[f"data ({kind.value})"] = (str(d.root) + (" (simulated)" if d.simulated else "")) if d.root else d.reason
