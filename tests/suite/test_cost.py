@@ -1,12 +1,16 @@
-"""The CPU peak-memory measurement sees an allocation made inside the block."""
+"""The cost stage's measurements: CPU peak memory sees an allocation made inside the block; time per
+frame is timed per frame and summarised after the warm-up."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from letvic.suite.cost import PeakMemory
+from letvic.suite.cost import PeakMemory, ms_per_frame, run_frames
+
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
 
 
 def test_peak_memory_sees_a_64_mib_allocation():
@@ -22,3 +26,26 @@ def test_peak_memory_sees_a_64_mib_allocation():
     with PeakMemory() as idle:
         pass
     assert idle.mib is not None and idle.mib < 16  # the peak was reset: the earlier block does not count
+
+
+def test_ms_per_frame_is_the_median_after_the_warm_up():
+    assert ms_per_frame([5.0, 0.010, 0.030, 0.020]) == pytest.approx(20.0)  # the 5 s first frame is ignored
+    assert ms_per_frame([0.25]) == pytest.approx(250.0)
+    assert ms_per_frame([]) is None
+
+
+def test_run_frames_times_each_frame_of_a_letvic_and_a_pointpillars_run(tmp_path):
+    from letvic.baselines.pointpillars.config import FusionMode, preset
+    from letvic.baselines.pointpillars.detector import PointPillars
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.models.config import tiny
+    from letvic.models.letvic import LETVIC
+    from letvic.suite.models import model_entries
+
+    frames = [SPDDataset(FIXTURE, split="val")[i] for i in range(3)]
+    entries = {e.name: e for e in model_entries("tiny", tmp_path)}
+    letvic_seconds = run_frames(entries["letvic_tiny"], LETVIC(tiny()), frames)
+    pp = PointPillars(preset("tiny", FusionMode.EARLY))
+    pp_seconds = run_frames(entries["pointpillars_tiny_early"], pp, frames)
+    for seconds in (letvic_seconds, pp_seconds):
+        assert len(seconds) == 3 and all(s > 0 for s in seconds)

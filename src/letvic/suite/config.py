@@ -126,7 +126,7 @@ class SuiteConfig:
         preset: the model preset the suite's models are trained from ("small"; "tiny" in tests).
         train_overrides: extra ``--set`` overrides for every training run (tests: "max_iters=1").
         visual_frames: frames of the first sequence drawn in the visual comparison (0: none).
-        cost_frames: frames run for the peak-memory measurement.
+        cost_frames: consecutive frames run for the cost table's time and peak memory.
         assets: the folder holding the shipped checkpoints.
         progress: tqdm bars.
     """
@@ -148,7 +148,7 @@ class SuiteConfig:
     preset: str = "small"
     train_overrides: tuple[str, ...] = ()
     visual_frames: int = 8
-    cost_frames: int = 5
+    cost_frames: int = 12
     assets: Path = ASSETS
     progress: bool = True
 

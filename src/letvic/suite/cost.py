@@ -3,12 +3,16 @@
 - parameters: all parameters of the model; MACs: :func:`letvic.models.complexity.count_macs` on a
   synthetic cooperative frame (LET-VIC / LET-V); for PointPillars torch's FLOP counter around one
   ``detect`` (None when it cannot count it).
-- inference ms per frame: from the tracking run at the first latency on the main data.
-- peak memory: loading the model and running ``cost_frames`` real frames. CPU: in a fresh process
-  (``spawn``), the growth of its peak resident set size (Linux ``VmHWM``) over the size after the
-  imports - weights, activations and the allocator's pools, without what earlier stages of the suite
-  left behind (one thread). CUDA: ``torch.cuda.max_memory_allocated`` over the frames (weights
-  included), after a reset.
+- inference ms per frame and peak memory: loading the model and running ``cost_frames`` consecutive
+  real frames as the tracking stage runs them (LET-VIC: the model's step with its track state;
+  PointPillars: ``detect`` + AB3DMOT). ms per frame: the median wall time of the frames after the
+  first (a warm-up), model and tracker only, CUDA synchronised - measured here rather than taken
+  from the tracking runs, so that the cost table can be re-measured on a quiet machine in seconds
+  (delete ``OUT/cost``). Peak memory, CPU: in a fresh process (``spawn``, the suite's thread count),
+  the growth of its peak resident set size (Linux ``VmHWM``) over the size after the imports -
+  weights, activations and the allocator's pools, without what earlier stages of the suite left
+  behind; the timing comes from the same run. CUDA: ``torch.cuda.max_memory_allocated`` over the
+  frames (weights included), after a reset, in this process.
 - bytes sent: what the vehicle receives per frame from the infrastructure. LET-VIC: the
   infrastructure side's multi-level BEV feature maps (``LETVIC.side_features``) that VIC
   cross-attention samples, at float32 and float16; LET-V and PointPillars (vehicle): 0; early fusion:
@@ -22,6 +26,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
@@ -29,7 +34,7 @@ from letvic.suite.config import ModelEntry, ModelKind
 from letvic.suite.datasets import SuiteDataset
 from letvic.suite.rows import CostRow
 
-COST_VERSION = 2
+COST_VERSION = 3
 _BOX_VALUES = 9  # centre (3), size (3), yaw, score, class
 
 
@@ -47,7 +52,7 @@ class PeakMemory:
     """Context manager: growth (MiB) of this process's peak resident set size over the block (Linux
     ``VmHWM``, reset through ``/proc/self/clear_refs`` where allowed); ``.mib`` after, None without
     ``/proc``. In a long-lived process memory freed earlier is reused without growth: measure in a fresh
-    one (:func:`peak_memory_mib`)."""
+    one (:func:`measure_frames`)."""
 
     def __init__(self) -> None:
         self.mib: float | None = None
@@ -81,60 +86,97 @@ def _frames(dataset: SuiteDataset, split: str, n: int) -> list:
     return out or [ds[0]]
 
 
-def run_frames(entry: ModelEntry, model, frames: list) -> None:
+def run_frames(entry: ModelEntry, model, frames: list) -> list[float]:
     """Inference over ``frames`` as the tracking stage runs it (LET-VIC: one track state through the
-    frames; PointPillars: ``detect`` per frame), without gradients."""
+    frames; PointPillars: ``detect`` and one AB3DMOT tracker), without gradients.
+
+    Returns:
+        the wall seconds of each frame (model and tracker; CUDA synchronised).
+    """
     import torch
 
+    device = next(model.parameters()).device
     model.eval()
-    with torch.no_grad():
-        if entry.kind is ModelKind.POINTPILLARS:
-            for frame in frames:
-                model.detect(frame)
-            return
+    if entry.kind is ModelKind.POINTPILLARS:
+        from letvic.baselines.ab3dmot.tracker import AB3DMOT, AB3DMOTConfig
+        from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE
+
+        tracker = AB3DMOT(AB3DMOTConfig(min_score=DEFAULT_TRACKING_MIN_SCORE))
+
+        def step(frame) -> None:
+            tracker.step(model.detect(frame), frame.vehicle.T_world_from_lidar)
+    else:
         from letvic.models.lifecycle import Lifecycle
 
         state, lifecycle = model.initial_state(), Lifecycle(model.cfg.tracking)
-        for frame in frames:
+
+        def step(frame) -> None:
+            nonlocal state
             state = model.step(frame, state, lifecycle).state
 
+    seconds = []
+    with torch.no_grad():
+        for frame in frames:
+            start = time.perf_counter()
+            step(frame)
+            if device.type == "cuda":
+                torch.cuda.synchronize(device)
+            seconds.append(time.perf_counter() - start)
+    return seconds
 
-def _peak_memory_child(entry: ModelEntry, checkpoint: str, frames: list) -> float | None:
+
+def ms_per_frame(seconds: list[float]) -> float | None:
+    """Median milliseconds of the frames after the first (the warm-up); the only one if just one ran."""
+    timed = sorted(seconds[1:] or seconds)
+    return 1000.0 * timed[len(timed) // 2] if timed else None
+
+
+@dataclass(frozen=True)
+class FrameCost:
+    """What running the frames cost: peak memory (MiB, None where not measurable) and the wall
+    seconds of each frame."""
+
+    peak_memory_mib: float | None
+    seconds: list[float]
+
+
+def _measure_child(entry: ModelEntry, checkpoint: str, frames: list, threads: int) -> FrameCost:
     """In a fresh process: peak RSS growth (MiB) from after the imports through load + inference."""
-    import torch  # noqa: F401 - imported before the baseline: its size is not the model's
+    import torch
 
-    import letvic.baselines.pipeline  # noqa: F401
+    import letvic.baselines.pipeline  # noqa: F401 - imported before the baseline: its size is not the model's
     import letvic.engine.trainer  # noqa: F401
     from letvic.suite.tracking import load_runner
 
-    torch.set_num_threads(1)
+    if threads > 0:
+        torch.set_num_threads(threads)
     with PeakMemory() as mem:
-        run_frames(entry, load_runner(entry, Path(checkpoint), "cpu"), frames)
-    return mem.mib
+        seconds = run_frames(entry, load_runner(entry, Path(checkpoint), "cpu"), frames)
+    return FrameCost(mem.mib, seconds)
 
 
-def peak_memory_mib(entry: ModelEntry, checkpoint: Path, get_model, frames: list, device) -> float | None:
-    """Peak memory (MiB) of ``entry``'s model running ``frames`` (see the module docstring); None where
-    it cannot be measured (no ``/proc``, no child process allowed)."""
-    if device.type == "cuda":
-        import torch
+def measure_frames(entry: ModelEntry, checkpoint: Path, get_model, frames: list, device) -> FrameCost:
+    """Peak memory and per-frame time of ``entry``'s model running ``frames`` (see the module
+    docstring). Where no child process can be started or there is no ``/proc``, the frames run in
+    this process and the memory is None."""
+    import torch
 
-        model = get_model()
-        torch.cuda.synchronize(device)
-        torch.cuda.reset_peak_memory_stats(device)
-        run_frames(entry, model, frames)
-        torch.cuda.synchronize(device)
-        return torch.cuda.max_memory_allocated(device) / 2**20
-    if _rss_kib("VmHWM") is None:
-        return None
-    import concurrent.futures
-    import multiprocessing
+    if device.type == "cpu" and _rss_kib("VmHWM") is not None:
+        import concurrent.futures
+        import multiprocessing
 
-    try:
-        with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
-            return pool.submit(_peak_memory_child, entry, str(checkpoint), frames).result()
-    except (OSError, concurrent.futures.process.BrokenProcessPool):
-        return None
+        try:
+            with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+                return pool.submit(_measure_child, entry, str(checkpoint), frames, torch.get_num_threads()).result()
+        except (OSError, concurrent.futures.process.BrokenProcessPool):
+            pass
+    model = get_model()
+    if device.type != "cuda":
+        return FrameCost(None, run_frames(entry, model, frames))
+    torch.cuda.synchronize(device)
+    torch.cuda.reset_peak_memory_stats(device)
+    seconds = run_frames(entry, model, frames)
+    return FrameCost(torch.cuda.max_memory_allocated(device) / 2**20, seconds)
 
 
 def _letvic_cost(model, frames: list, row: CostRow) -> None:
@@ -217,12 +259,14 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, row: CostRow) 
 
 
 def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_model, dataset: SuiteDataset,
-               split: str, ms_per_frame: float | None, out: Path, device, frames: int, log: StageLog) -> CostRow:
+               split: str, out: Path, device, frames: int, log: StageLog) -> CostRow:
     """The :class:`CostRow` of ``entry`` (cached in ``out/cost/<name>/cost.json``); ``checkpoint`` is
-    its weights file (the CPU memory measurement loads it in a fresh process)."""
+    its weights file (the CPU measurement loads it in a fresh process)."""
+    import torch
+
     folder = out / "cost" / entry.name
     key = stage_key("cost", COST_VERSION, checkpoint=checkpoint_sha256, data=dataset.key, split=split,
-                    device=str(device), frames=int(frames), ms_per_frame=ms_per_frame)
+                    device=str(device), frames=int(frames), threads=torch.get_num_threads())
     path = folder / "cost.json"
     if is_fresh(folder, "cost", key) and path.is_file():
         log.cached("cost", entry.name)
@@ -230,7 +274,7 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
     start = time.perf_counter()
     model = get_model()
     row = CostRow(entry.name, entry.display, parameters=int(sum(p.numel() for p in model.parameters())),
-                  ms_per_frame=ms_per_frame, device=str(device))
+                  device=str(device))
     sample = _frames(dataset, split, max(1, frames))
     row.raw_points_bytes = 16.0 * sum(len(f.infrastructure.points) for f in sample if f.infrastructure is not None) \
         / max(1, sum(f.infrastructure is not None for f in sample))
@@ -238,7 +282,8 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
         _pointpillars_cost(entry, model, sample, row)
     else:
         _letvic_cost(model, sample, row)
-    row.peak_memory_mb = peak_memory_mib(entry, checkpoint, get_model, sample, device)
+    measured = measure_frames(entry, checkpoint, get_model, sample, device)
+    row.peak_memory_mb, row.ms_per_frame = measured.peak_memory_mib, ms_per_frame(measured.seconds)
     folder.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row.to_json(), indent=2))
     mark_done(folder, "cost", key, checkpoint=checkpoint_sha256, device=str(device))

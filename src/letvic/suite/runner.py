@@ -156,10 +156,9 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         if not ckpt.available or not datasets[primary].available:
             costs.append(CostRow(entry.name, entry.display, status=ckpt.status or "not available (no data)"))
             continue
-        track = tracks.get((entry.name, primary, first_ms))
         try:
             costs.append(cost_stage(entry, ckpt.path, ckpt.sha256, getter(entry), datasets[primary], cfg.split,
-                                    track.ms_per_frame if track else None, out, device, cfg.cost_frames, log))
+                                    out, device, cfg.cost_frames, log))
         except CheckpointLoadError as exc:
             checkpoints[entry.name] = replace(ckpt, status=str(exc))
             costs.append(CostRow(entry.name, entry.display, status=str(exc)))
