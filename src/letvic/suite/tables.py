@@ -154,6 +154,9 @@ def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: di
         sent = {c.what_is_sent for c in costs if c.what_is_sent}
         if sent:
             lines += ["", "sent = " + "; ".join(sorted(sent)) + "."]
+        lines += ["", "ms / frame here: the median over consecutive val frames after a warm-up frame, model and "
+                  "tracker, measured by the cost stage; in the tables above: the mean of each tracking run, "
+                  "under whatever else loaded the machine then."]
     if checkpoints:
         displays = {r.model: r.display for r in rows}
         lines += ["", "## Checkpoints", ""] + checkpoint_table(checkpoints, displays)
