@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -55,3 +56,17 @@ def test_given_simulated_data_gets_its_error_free_copy(tmp_path):
     real = prepare_datasets(SuiteConfig(data=FIXTURE, out=tmp_path / "out2", progress=False),
                             {DataKind.MAIN, DataKind.CLEAN}, StageLog(quiet=True))
     assert not real[DataKind.CLEAN].available and "--clean-data" in real[DataKind.CLEAN].reason
+
+
+def test_given_data_whose_scenes_the_simulator_no_longer_writes_is_refused_with_a_hint(tmp_path):
+    sim = tiny_sim("benchmark", 0.3)
+    main = simulated_dataset(DataKind.MAIN, tmp_path / "given", sim, StageLog(quiet=True), progress=False)
+    frame = SPDDataset(main.root, split="val").frame_ids[0]
+    label = main.root / "cooperative" / "label" / f"{frame}.json"
+    boxes = json.loads(label.read_text())
+    label.write_text(json.dumps(boxes[1:]))  # as if another simulator version had written the scenes
+    cfg = SuiteConfig(data=main.root, out=tmp_path / "out", suites=(Suite.CEC,), progress=False)
+    clean = prepare_datasets(cfg, {DataKind.MAIN, DataKind.CLEAN}, StageLog(quiet=True))[DataKind.CLEAN]
+    assert not clean.available
+    assert f"frame {frame}: {len(boxes) - 1} vs {len(boxes)} GT boxes" in clean.reason
+    assert "older simulator" in clean.reason and "--clean-data" in clean.reason

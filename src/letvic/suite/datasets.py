@@ -167,8 +167,10 @@ def prepare_datasets(cfg: SuiteConfig, needed: set[DataKind], log: StageLog) -> 
         if clean.root is not None:
             identical, why = checked_same_ground_truth(out[DataKind.MAIN], clean, cfg.split, cfg.out / "data", log)
             if not identical:
+                hint = ("; was --data written by an older simulator? re-simulate it, or give --clean-data"
+                        if cfg.data is not None and cfg.clean_data is None else "")
                 clean = SuiteDataset(DataKind.CLEAN, clean.root, clean.key, clean.simulated,
-                                     reason=f"its GT differs from the main data ({why})")
+                                     reason=f"its GT differs from the main data ({why}){hint}")
         out[DataKind.CLEAN] = clean
     if DataKind.SPARSE in needed:
         out[DataKind.SPARSE] = _given_or_simulated(DataKind.SPARSE, cfg.sparse_data, data_dir / "sparse",
