@@ -133,6 +133,8 @@ def test_init_from_starts_from_given_weights(tmp_path):
     for k in a:
         if "running" not in k and "num_batches" not in k:  # lr 0: only batch-norm statistics move
             torch.testing.assert_close(a[k], b[k], msg=k)
+    _, meta = load_weights(second.final_weights)
+    assert meta["training"]["init_from"] == "a/final.safetensors"  # the run it came from, not the local path
     from letvic.errors import ConfigError
 
     with pytest.raises(ConfigError, match="do not fit"):

@@ -294,7 +294,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             seconds = seconds_before + time.perf_counter() - start_time  # training wall time over all calls
             provenance = {"hardware": hardware, "horizon": total, "time_budget_s": cfg.time_budget_s,
                           "max_iters": cfg.max_iters, "seconds": round(seconds, 1),
-                          "init_from": Path(cfg.init_from).name if cfg.init_from else ""}
+                          # the run folder and file name (not the whole local path): "letvic_small/final.safetensors"
+                          "init_from": "/".join(Path(cfg.init_from).parts[-2:]) if cfg.init_from else ""}
             save_weights(path, model.state_dict(),
                          description | {"preset": cfg.preset, "step": step, "training": provenance})
             if name == "last":
