@@ -5,11 +5,14 @@ LET-VIC / LET-V run through :func:`letvic.engine.inference.track_dataset`; Point
 lazily. The output folder ``out/track/<dataset>/<model>/<latency>ms/`` holds ``tracking.json``,
 ``detection.json`` (nuScenes results files, world frame), ``run.json`` (frames, vehicle-only
 frames, ms per frame) and the stage key (checkpoint sha256, dataset key, split, latency, device).
+A model whose weights another model of the suite already ran there (the same key) gets a copy of
+that run instead of a second one.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -67,6 +70,16 @@ def run_model(entry: ModelEntry, model, dataset, progress: bool):
     return track_dataset(model, dataset, progress=progress)
 
 
+def _twin_folder(folder: Path, key: str) -> Path | None:
+    """Another model's finished run of the same stage key (the same weights on the same data, split,
+    latency and device - e.g. ``letvic_small_cec_global`` and ``letvic_small``), or None."""
+    for other in sorted(folder.parent.parent.glob(f"*/{folder.name}")):
+        if other != folder and is_fresh(other, "track", key) and all(
+                (other / f).is_file() for f in ("tracking.json", "detection.json", "run.json")):
+            return other
+    return None
+
+
 def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[], object], dataset: SuiteDataset,
                 split: str, latency_ms: int, out: Path, device: str, log: StageLog, progress: bool) -> TrackOutput:
     """Track ``dataset`` (split ``split``) at ``latency_ms`` with ``entry``'s model, unless cached.
@@ -81,6 +94,9 @@ def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[
     tracking, detection, run_file = folder / "tracking.json", folder / "detection.json", folder / "run.json"
     if is_fresh(folder, "track", key) and tracking.is_file() and detection.is_file() and run_file.is_file():
         log.cached("track", what)
+    elif (twin := _twin_folder(folder, key)) is not None:
+        shutil.copytree(twin, folder, dirs_exist_ok=True)  # results, run info, keys (and its evaluation)
+        log.cached("track", f"{what} (the same weights' run, {twin.parent.name})")
     else:
         from letvic.data.spd_reader import SPDDataset
         from letvic.eval.results import results_from_predictions, write_results
