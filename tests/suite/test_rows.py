@@ -7,7 +7,8 @@ import math
 import pytest
 
 from letvic.suite.rows import CostRow, ResultRow, find_row, recovered_share
-from letvic.suite.tables import cec_table, cost_table, fmt, render_markdown, summary_table
+from letvic.suite.tables import (best_of, cec_table, cost_table, fmt, margin, margin_table, render_markdown,
+                                 summary_table)
 
 
 def test_recovered_share():
@@ -63,3 +64,24 @@ def test_cost_table_and_markdown(tmp_path):
     md = render_markdown([_row("a", "main", 0, 0.5, 0.4, "latency")], costs, {}, [0], {"hardware": "CPU x"},
                          {"latency": tmp_path / "plots" / "latency.png"}, [], None, tmp_path, "")
     assert "- hardware: CPU x" in md and "## Table I" in md and "](plots/latency.png)" in md and "## Cost" in md
+
+
+def test_margin_table_sets_ours_beside_the_papers():
+    def row(display, ms, mAP, AMOTA, AMOTP, suite="latency", dataset="main"):
+        r = ResultRow(suite, display.lower(), display, dataset, ms, mAP=mAP, AMOTA=AMOTA)
+        r.AMOTP = AMOTP
+        return r
+    rows = [row("LET-VIC", 0, 0.30, 0.40, 1.2), row("LET-V", 0, 0.20, 0.45, 1.5),
+            row("PointPillars (early) + AB3DMOT", 0, 0.35, 0.30, 1.0),
+            row("PointPillars (late) + AB3DMOT", 0, 0.25, 0.38, 0.9),
+            row("LET-VIC (CEC global)", 0, 0.30, 0.40, 1.2, "cec"), row("LET-VIC (CEC none)", 0, 0.28, 0.41, 1.3, "cec")]
+    body = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): [c.strip() for c in line.strip("|").split("|")[2:]]
+            for line in margin_table(rows, [0, 100])[2:]}
+    assert body[("LET-VIC - LET-V", "0")] == ["+10.0 / +15.0", "-5.0 / +17.3", "-0.300 / -0.413"]
+    # the best baseline per metric: early's mAP, late's AMOTA and AMOTP
+    assert body[("LET-VIC - best tracking-by-detection", "0")] == ["-5.0 / +13.7", "+2.0 / +13.1", "+0.300 / -0.122"]
+    assert body[("CEC global - CEC none", "0")] == ["+2.0 / +6.4", "-1.0 / +4.7", "-0.100 / -0.038"]
+    assert body[("LET-VIC - LET-V", "100")] == ["- / +12.3", "- / +16.4", "- / -0.397"]  # no rows of ours at 100 ms
+    assert body[("sparse: LET-VIC - LET-V", "0")] == ["- / +2.2", "- / +6.7", "- / -"]
+    assert ("sparse: LET-VIC - LET-V", "100") not in body  # reported by neither
+    assert margin(rows[0], None) is None and best_of([]) is None

@@ -1,4 +1,5 @@
-"""Markdown tables of the suite (results.md): Table I (latency), III (CEC), II (sparse), cost, checkpoints.
+"""Markdown tables of the suite (results.md): Table I (latency), III (CEC), II (sparse), the margins
+against the paper's, cost, checkpoints.
 
 Rows without metrics keep their place and say why ("not available (run with --train)"). In the CEC
 table, "recovered" is :func:`letvic.suite.rows.recovered_share` with ``none`` = the CEC-none model on
@@ -11,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from letvic.suite import paper
+from letvic.suite.paper import Margin
 from letvic.suite.rows import CostRow, ResultRow, find_row, recovered_share
 
 CEC_NONE = "none"
@@ -105,6 +108,69 @@ def cost_table(costs: list[CostRow]) -> list[str]:
                    "sent KiB fp32", "sent KiB fp16", "raw inf. points KiB"], body)
 
 
+def margin(a: ResultRow | None, b: ResultRow | None) -> Margin | None:
+    """``a - b``: mAP and AMOTA in points, AMOTP as is; None when a row is missing or has no metrics."""
+    if a is None or b is None or not a.ok or not b.ok:
+        return None
+
+    def diff(x, y, scale):
+        return None if x is None or y is None else scale * (x - y)
+    return Margin(diff(a.mAP, b.mAP, 100.0), diff(a.AMOTA, b.AMOTA, 100.0), diff(a.AMOTP, b.AMOTP, 1.0))
+
+
+def best_of(rows: list[ResultRow]) -> ResultRow | None:
+    """A row holding the best mAP, AMOTA and AMOTP (each from whichever row has it) of ``rows`` with
+    metrics - the paper's "at least" margin is over the best baseline per metric."""
+    ok = [r for r in rows if r.ok]
+    if not ok:
+        return None
+
+    def best(name, pick):
+        values = [getattr(r, name) for r in ok if getattr(r, name) is not None]
+        return pick(values) if values else None
+    return ResultRow(ok[0].suite, "best", "best", ok[0].dataset, ok[0].latency_ms, mAP=best("mAP", max),
+                     AMOTA=best("AMOTA", max), AMOTP=best("AMOTP", min))
+
+
+def _pair(ours: Margin | None, reported: Margin | None, name: str, digits: int) -> str:
+    def cell(m):
+        v = getattr(m, name) if m is not None else None
+        return "-" if v is None else f"{v:+.{digits}f}"
+    return f"{cell(ours)} / {cell(reported)}"
+
+
+def margin_table(rows: list[ResultRow], latencies: Sequence[int]) -> list[str]:
+    """The paper's comparisons at each latency, ours beside the paper's (:mod:`letvic.suite.paper`):
+    LET-VIC - LET-V, LET-VIC - the best PointPillars + AB3DMOT row (per metric), CEC global - none, and
+    the sparse suite's LET-VIC - LET-V. Rows are found by suite and display name; missing ones give "-"."""
+    def at(suite, display, dataset, ms):
+        return next((r for r in rows if r.suite == suite and r.display == display and r.dataset == dataset
+                     and r.latency_ms == ms), None)
+
+    comparisons = [
+        ("LET-VIC - LET-V", paper.LETVIC_OVER_LETV,
+         lambda ms: margin(at("latency", "LET-VIC", "main", ms), at("latency", "LET-V", "main", ms))),
+        ("LET-VIC - best tracking-by-detection", paper.LETVIC_OVER_BEST_TBD,
+         lambda ms: margin(at("latency", "LET-VIC", "main", ms), best_of(
+             [r for r in rows if r.suite == "latency" and r.dataset == "main" and r.latency_ms == ms
+              and r.display.startswith("PointPillars")]))),
+        ("CEC global - CEC none", paper.CEC_OVER_NONE,
+         lambda ms: margin(at("cec", "LET-VIC (CEC global)", "main", ms), at("cec", "LET-VIC (CEC none)", "main", ms))),
+        ("sparse: LET-VIC - LET-V", paper.SPARSE_LETVIC_OVER_LETV,
+         lambda ms: margin(at("sparse", "LET-VIC", "sparse", ms), at("sparse", "LET-V", "sparse", ms))),
+    ]
+    body = []
+    for title, reported, ours in comparisons:
+        for ms in latencies:
+            mine, theirs = ours(ms), reported.get(int(ms))
+            if mine is None and theirs is None:
+                continue
+            body.append([title, str(ms), _pair(mine, theirs, "mAP", 1), _pair(mine, theirs, "AMOTA", 1),
+                         _pair(mine, theirs, "AMOTP", 3)])
+    return _table(["comparison", "latency ms", "mAP points (ours / paper)", "AMOTA points (ours / paper)",
+                   "AMOTP (ours / paper)"], body)
+
+
 def _kib(v) -> str:
     return "-" if v is None else f"{v / 1024:.1f}"
 
@@ -149,6 +215,12 @@ def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: di
             lines += summary_table(rs, latencies, dataset) + [""] + detail_table(rs, dataset)
         if suite in plots:
             lines += ["", f"![{suite} metrics vs latency]({rel(plots[suite])})"]
+    margins = margin_table(rows, latencies)
+    if len(margins) > 2:
+        lines += ["", "## Margins against the paper", ""] + margins
+        lines += ["", "mAP / AMOTA in points (x100), AMOTP as is (negative: better); paper: V2X-Seq-SPD (Table I), "
+                  "V2X-Seq-SPD-2Hz with a 64-d model (CEC, Table III), V2X-Sim (sparse, no latency given); "
+                  "'-': a row is missing or not reported."]
     if costs:
         lines += ["", "## Cost per frame", ""] + cost_table(costs)
         sent = {c.what_is_sent for c in costs if c.what_is_sent}
