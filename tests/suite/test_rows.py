@@ -59,8 +59,8 @@ def test_cost_table_and_markdown(tmp_path):
                      sent_bytes_fp32=4096.0, sent_bytes_fp16=2048.0, raw_points_bytes=16384.0),
              CostRow("n", "N", status="not available (run with --train)")]
     lines = cost_table(costs)
-    assert lines[2] == "| M | ok | 2.50 M | 3.00 G | 12.3 | 50 | 4.0 | 2.0 | 16.0 |"
-    assert lines[3].startswith("| N | not available (run with --train) | -")
+    assert lines[2] == "| M | m | ok | 2.50 M | 3.00 G | 12.3 | 50 | 4.0 | 2.0 | 16.0 |"
+    assert lines[3].startswith("| N | n | not available (run with --train) | -")
     md = render_markdown([_row("a", "main", 0, 0.5, 0.4, "latency")], costs, {}, [0], {"hardware": "CPU x"},
                          {"latency": tmp_path / "plots" / "latency.png"}, [], None, tmp_path, "")
     assert "- hardware: CPU x" in md and "## Table I" in md and "](plots/latency.png)" in md and "## Cost" in md

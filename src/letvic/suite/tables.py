@@ -98,13 +98,13 @@ def cost_table(costs: list[CostRow]) -> list[str]:
     body = []
     for c in costs:
         if c.status != "ok":
-            body.append([c.display, c.status] + ["-"] * 7)
+            body.append([c.display, c.model, c.status] + ["-"] * 7)
             continue
-        body.append([c.display, "ok", f"{c.parameters / 1e6:.2f} M" if c.parameters is not None else "-",
+        body.append([c.display, c.model, "ok", f"{c.parameters / 1e6:.2f} M" if c.parameters is not None else "-",
                      f"{c.macs / 1e9:.2f} G" if c.macs is not None else "-", fmt(c.ms_per_frame, 1),
                      fmt(c.peak_memory_mb, 0), _kib(c.sent_bytes_fp32), _kib(c.sent_bytes_fp16),
                      _kib(c.raw_points_bytes), ])
-    return _table(["model", "status", "parameters", "MACs / frame", "ms / frame", "peak memory MiB",
+    return _table(["model", "checkpoint", "status", "parameters", "MACs / frame", "ms / frame", "peak memory MiB",
                    "sent KiB fp32", "sent KiB fp16", "raw inf. points KiB"], body)
 
 
