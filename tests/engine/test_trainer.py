@@ -135,6 +135,9 @@ def test_init_from_starts_from_given_weights(tmp_path):
             torch.testing.assert_close(a[k], b[k], msg=k)
     _, meta = load_weights(second.final_weights)
     assert meta["training"]["init_from"] == "a/final.safetensors"  # the run it came from, not the local path
+    _, first_meta = load_weights(first.final_weights)
+    assert first_meta["training"]["before"] == {}
+    assert meta["training"]["before"] == {"steps": 1, "seconds": first_meta["training"]["seconds"]}
     from letvic.errors import ConfigError
 
     with pytest.raises(ConfigError, match="do not fit"):

@@ -6,12 +6,14 @@ import shutil
 from dataclasses import replace
 from pathlib import Path
 
+import pytest
+
 from letvic.engine.trainer import train
 from letvic.suite.cache import StageLog
 from letvic.suite.config import DataKind, SuiteConfig
 from letvic.suite.datasets import SuiteDataset, given_root_key
 from letvic.suite.models import model_entries
-from letvic.suite.training import NOT_AVAILABLE, resolve_checkpoint
+from letvic.suite.training import NOT_AVAILABLE, checkpoint_metadata, resolve_checkpoint
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
 TWO_STEPS = ("clips.length=2", "num_workers=0", "val_split=", "max_iters=2")
@@ -42,3 +44,20 @@ def test_resume_shipped_and_not_available(tmp_path):
     shutil.copy(info.path, entry.checkpoint)  # a shipped checkpoint wins over the run folder
     shipped = resolve_checkpoint(entry, cfg, datasets, StageLog(quiet=True))
     assert shipped.source == "shipped" and shipped.path == entry.checkpoint and shipped.steps == 2
+
+
+def test_a_two_stage_checkpoint_counts_both_stages(tmp_path):
+    from letvic.engine.trainer import TrainConfig
+
+    entry = next(e for e in model_entries("tiny", tmp_path / "assets") if e.name == "letvic_tiny")
+    first = train(FIXTURE, tmp_path / "s1", TrainConfig.for_preset("tiny", list(TWO_STEPS)), progress=False)
+    second = train(FIXTURE, tmp_path / "s2", TrainConfig.for_preset("tiny", list(TWO_STEPS[:3]) + [
+        "max_iters=1", f"init_from={first.final_weights}"]), progress=False)
+    entry.checkpoint.parent.mkdir(parents=True)
+    shutil.copy(second.final_weights, entry.checkpoint)
+    cfg = SuiteConfig(out=tmp_path / "out", preset="tiny", assets=tmp_path / "assets", progress=False)
+    datasets = {DataKind.MAIN: SuiteDataset(DataKind.MAIN, FIXTURE, given_root_key(FIXTURE))}
+    info = resolve_checkpoint(entry, cfg, datasets, StageLog(quiet=True))
+    assert info.source == "shipped" and info.steps == 2 + 1  # stage 2's step and stage 1's two
+    own = [checkpoint_metadata(p)["training"]["seconds"] for p in (first.final_weights, second.final_weights)]
+    assert info.train_s == pytest.approx(sum(own), abs=0.11)  # both stages' training time

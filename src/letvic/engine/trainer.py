@@ -231,6 +231,24 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     return {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
 
 
+def _earlier_stages(init_from: str) -> dict:
+    """What trained the weights a run starts from (``init_from``, over its own earlier stages too):
+    ``{"steps": optimiser steps, "seconds": training wall time}``; {} without ``init_from`` or when its
+    metadata does not say (recorded in the checkpoint's ``training.before``)."""
+    if not init_from:
+        return {}
+    try:
+        _, meta = load_weights(init_from)
+    except LetvicError:
+        return {}
+    training, step = meta.get("training") or {}, meta.get("step")
+    if step is None or training.get("seconds") is None:
+        return {}
+    before = training.get("before") or {}
+    return {"steps": int(step) + int(before.get("steps", 0)),
+            "seconds": round(float(training["seconds"]) + float(before.get("seconds", 0.0)), 1)}
+
+
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
           stop_after: int | None = None) -> TrainResult:
     """Train on ``data`` (an SPD root) into run folder ``out``.
@@ -257,6 +275,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             model.load_state_dict(tensors)
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
+    earlier = _earlier_stages(cfg.init_from)
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -295,7 +314,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             provenance = {"hardware": hardware, "horizon": total, "time_budget_s": cfg.time_budget_s,
                           "max_iters": cfg.max_iters, "seconds": round(seconds, 1),
                           # the run folder and file name (not the whole local path): "letvic_small/final.safetensors"
-                          "init_from": "/".join(Path(cfg.init_from).parts[-2:]) if cfg.init_from else ""}
+                          "init_from": "/".join(Path(cfg.init_from).parts[-2:]) if cfg.init_from else "",
+                          "before": earlier}
             save_weights(path, model.state_dict(),
                          description | {"preset": cfg.preset, "step": step, "training": provenance})
             if name == "last":

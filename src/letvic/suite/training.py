@@ -34,9 +34,11 @@ class CheckpointInfo:
         path: the weights (None when not available). sha256: of that file ("" when none).
         source: "shipped", "trained" (a suite run folder) or "" (none).
         status: "" when available, else why not (shown in the tables).
-        steps: optimiser steps from the checkpoint metadata (None: unknown).
+        steps: optimiser steps from the checkpoint metadata, with those of the stages it was
+            initialised from where recorded (``training.before``; None: unknown).
         budget_s: the run's time budget (seconds; 0: sized in steps; None: unknown).
-        train_s: training wall time over all calls of the run (seconds; None: unknown).
+        train_s: training wall time over all calls of the run and its earlier stages (seconds;
+            None: unknown).
         hardware: what trained it ("" unknown).
         The last three come from the checkpoint's ``training`` metadata, which checkpoints written
         before the trainer recorded it lack.
@@ -75,7 +77,12 @@ def checkpoint_metadata(path: Path) -> dict:
 def _info(path: Path, source: str) -> CheckpointInfo:
     meta = checkpoint_metadata(path)
     training = meta.get("training") or {}
+    before = training.get("before") or {}  # the stages it was initialised from (init_from)
     steps, budget, seconds = meta.get("step"), training.get("time_budget_s"), training.get("seconds")
+    if steps is not None:
+        steps = int(steps) + int(before.get("steps", 0))
+    if seconds is not None:
+        seconds = float(seconds) + float(before.get("seconds", 0.0))
     return CheckpointInfo(path, file_sha256(path), source, "", int(steps) if steps is not None else None,
                           float(budget) if budget is not None else None,
                           float(seconds) if seconds is not None else None, str(training.get("hardware", "")))
