@@ -55,3 +55,12 @@ def test_written_files_have_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask
+
+
+def test_trained_totals_add_the_earlier_stages_and_say_none_where_unknown():
+    from letvic.engine.checkpoint import trained_totals
+
+    assert trained_totals({"step": 5, "training": {"seconds": 2.5, "before": {"steps": 10, "seconds": 7.0}}}) == (15, 9.5)
+    assert trained_totals({"step": 5, "training": {"seconds": 2.5, "before": {}}}) == (5, 2.5)
+    assert trained_totals({"step": 5}) == (5, None)  # written before the trainer recorded its time
+    assert trained_totals({}) == (None, None)

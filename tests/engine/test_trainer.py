@@ -143,6 +143,12 @@ def test_init_from_starts_from_given_weights(tmp_path):
     with pytest.raises(ConfigError, match="do not fit"):
         train(FIXTURE, tmp_path / "c", _cfg(["max_iters=1", "model.decoder.num_queries=7",
                                              f"init_from={first.final_weights}"]), progress=False)
+    # a resumed stage keeps the record of where it started, whether or not init_from is still there
+    train(FIXTURE, tmp_path / "r", _cfg(["max_iters=2", f"init_from={first.final_weights}"]), progress=False,
+          stop_after=1)
+    first.final_weights.unlink()
+    resumed = train(FIXTURE, tmp_path / "r", _cfg([]), resume=True, progress=False)
+    assert load_weights(resumed.final_weights)[1]["training"]["before"] == meta["training"]["before"]
 
 
 def test_final_validation_is_logged(tmp_path):

@@ -69,6 +69,16 @@ def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, A
     return tensors, metadata
 
 
+def trained_totals(metadata: dict[str, Any]) -> tuple[int | None, float | None]:
+    """(optimiser steps, training wall seconds) behind a checkpoint, over the stages it was initialised
+    from too (the trainer's ``training.before``); each None where its metadata does not say."""
+    training = metadata.get("training") or {}
+    before = training.get("before") or {}
+    step, seconds = metadata.get("step"), training.get("seconds")
+    return (None if step is None else int(step) + int(before.get("steps", 0)),
+            None if seconds is None else float(seconds) + float(before.get("seconds", 0.0)))
+
+
 def save_training_state(path: str | Path, state: dict[str, Any]) -> None:
     """Atomically write optimiser / scheduler / RNG / data-position state (tensors and plain Python only)."""
     _atomic_write(Path(path), lambda tmp: torch.save(state, tmp))

@@ -27,7 +27,8 @@ from tqdm.auto import tqdm
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.spd_reader import SPDDataset
-from letvic.engine.checkpoint import load_training_state, load_weights, save_training_state, save_weights
+from letvic.engine.checkpoint import (load_training_state, load_weights, save_training_state, save_weights,
+                                     trained_totals)
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
@@ -231,22 +232,12 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     return {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
 
 
-def _earlier_stages(init_from: str) -> dict:
-    """What trained the weights a run starts from (``init_from``, over its own earlier stages too):
-    ``{"steps": optimiser steps, "seconds": training wall time}``; {} without ``init_from`` or when its
-    metadata does not say (recorded in the checkpoint's ``training.before``)."""
-    if not init_from:
-        return {}
-    try:
-        _, meta = load_weights(init_from)
-    except LetvicError:
-        return {}
-    training, step = meta.get("training") or {}, meta.get("step")
-    if step is None or training.get("seconds") is None:
-        return {}
-    before = training.get("before") or {}
-    return {"steps": int(step) + int(before.get("steps", 0)),
-            "seconds": round(float(training["seconds"]) + float(before.get("seconds", 0.0)), 1)}
+def _earlier_stages(init_metadata: dict | None) -> dict:
+    """What trained the weights a run starts from (its ``init_from`` checkpoint's metadata, over that
+    run's own earlier stages too): ``{"steps", "seconds"}``, recorded as the checkpoint's
+    ``training.before``; {} without ``init_from`` or when its metadata does not say."""
+    steps, seconds = trained_totals(init_metadata or {})
+    return {} if steps is None or seconds is None else {"steps": steps, "seconds": round(seconds, 1)}
 
 
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
@@ -269,13 +260,14 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     model, forward, description = _build(cfg, info.device)
+    earlier: dict = {}
     if cfg.init_from and not resume:
-        tensors, _ = load_weights(cfg.init_from)
+        tensors, init_metadata = load_weights(cfg.init_from)
         try:
             model.load_state_dict(tensors)
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
-    earlier = _earlier_stages(cfg.init_from)
+        earlier = _earlier_stages(init_metadata)
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -293,7 +285,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
 
     step, epoch, pos, losses, seconds_before = 0, 0, 0, [], 0.0
     if resume:
-        tensors, _ = load_weights(out / "last.safetensors")
+        tensors, last_metadata = load_weights(out / "last.safetensors")
+        earlier = (last_metadata.get("training") or {}).get("before") or {}  # recorded when the run started
         model.load_state_dict(tensors)
         st = load_training_state(out / "last.state.pt")
         optimizer.load_state_dict(st["optimizer"])

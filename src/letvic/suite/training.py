@@ -75,17 +75,14 @@ def checkpoint_metadata(path: Path) -> dict:
 
 
 def _info(path: Path, source: str) -> CheckpointInfo:
+    from letvic.engine.checkpoint import trained_totals
+
     meta = checkpoint_metadata(path)
     training = meta.get("training") or {}
-    before = training.get("before") or {}  # the stages it was initialised from (init_from)
-    steps, budget, seconds = meta.get("step"), training.get("time_budget_s"), training.get("seconds")
-    if steps is not None:
-        steps = int(steps) + int(before.get("steps", 0))
-    if seconds is not None:
-        seconds = float(seconds) + float(before.get("seconds", 0.0))
-    return CheckpointInfo(path, file_sha256(path), source, "", int(steps) if steps is not None else None,
-                          float(budget) if budget is not None else None,
-                          float(seconds) if seconds is not None else None, str(training.get("hardware", "")))
+    steps, seconds = trained_totals(meta)  # with the stages it was initialised from (init_from)
+    budget = training.get("time_budget_s")
+    return CheckpointInfo(path, file_sha256(path), source, "", steps, float(budget) if budget is not None else None,
+                          seconds, str(training.get("hardware", "")))
 
 
 def pipeline_missing() -> str:
