@@ -64,3 +64,42 @@ def test_trained_totals_add_the_earlier_stages_and_say_none_where_unknown():
     assert trained_totals({"step": 5, "training": {"seconds": 2.5, "before": {}}}) == (5, 2.5)
     assert trained_totals({"step": 5}) == (5, None)  # written before the trainer recorded its time
     assert trained_totals({}) == (None, None)
+
+
+def _stage(path, step, seconds, **training):
+    save_weights(path, {"w": torch.arange(3.0)}, {"preset": "tiny", "step": step,
+                                                   "training": {"seconds": seconds, "init_from": ""} | training})
+
+
+def test_record_earlier_stages_adds_the_first_stage_and_keeps_the_tensors(tmp_path):
+    from letvic.engine.checkpoint import record_earlier_stages, trained_totals
+
+    _stage(tmp_path / "a" / "final.safetensors", 10, 60.0)
+    _stage(tmp_path / "b" / "final.safetensors", 5, 30.0)
+    out = tmp_path / "shipped.safetensors"
+    meta = record_earlier_stages(tmp_path / "b" / "final.safetensors", tmp_path / "a" / "final.safetensors", out)
+    tensors, written = load_weights(out)
+    assert written == meta and torch.equal(tensors["w"], torch.arange(3.0))
+    assert meta["training"]["before"] == {"steps": 10, "seconds": 60.0}
+    assert meta["training"]["init_from"] == "a/final.safetensors"
+    assert trained_totals(meta) == (15, 90.0)
+    assert "before" not in load_weights(tmp_path / "b" / "final.safetensors")[1]["training"]  # source untouched
+    # idempotent; a different record is refused rather than counted twice
+    record_earlier_stages(out, tmp_path / "a" / "final.safetensors")
+    assert trained_totals(load_weights(out)[1]) == (15, 90.0)
+    _stage(tmp_path / "c.safetensors", 3, 1.0)
+    with pytest.raises(DataFormatError, match="already records earlier stages"):
+        record_earlier_stages(out, tmp_path / "c.safetensors")
+
+
+def test_record_earlier_stages_errors_name_the_file(tmp_path):
+    from letvic.engine.checkpoint import record_earlier_stages
+
+    _stage(tmp_path / "b.safetensors", 5, 30.0)
+    save_weights(tmp_path / "old.safetensors", {"w": torch.zeros(1)}, {"preset": "tiny", "step": 7})
+    with pytest.raises(DataFormatError, match="old.safetensors.*steps and seconds"):
+        record_earlier_stages(tmp_path / "b.safetensors", tmp_path / "old.safetensors")
+    with pytest.raises(DataFormatError, match="old.safetensors.*no training record"):
+        record_earlier_stages(tmp_path / "old.safetensors", tmp_path / "b.safetensors")
+    with pytest.raises(DataFormatError, match="missing.safetensors.*not found"):
+        record_earlier_stages(tmp_path / "b.safetensors", tmp_path / "missing.safetensors")

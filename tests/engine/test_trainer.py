@@ -9,7 +9,7 @@ import torch
 import torch.multiprocessing as mp
 
 from letvic.cli import main
-from letvic.engine.checkpoint import load_weights
+from letvic.engine.checkpoint import load_weights, save_weights
 from letvic.engine.distributed import shutdown_distributed
 from letvic.engine.run_log import read_log
 from letvic.engine.trainer import TrainConfig, load_model, train
@@ -149,6 +149,16 @@ def test_init_from_starts_from_given_weights(tmp_path):
     first.final_weights.unlink()
     resumed = train(FIXTURE, tmp_path / "r", _cfg([]), resume=True, progress=False)
     assert load_weights(resumed.final_weights)[1]["training"]["before"] == meta["training"]["before"]
+    # a stage whose last checkpoint predates the record gets it from init_from when it resumes
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    train(FIXTURE, tmp_path / "o", _cfg(["max_iters=2", f"init_from={first.final_weights}"]), progress=False,
+          stop_after=1)
+    tensors, last_meta = load_weights(tmp_path / "o" / "last.safetensors")
+    del last_meta["training"]["before"]
+    save_weights(tmp_path / "o" / "last.safetensors", tensors, last_meta)
+    resumed = train(FIXTURE, tmp_path / "o", _cfg([]), resume=True, progress=False)
+    expected = {"steps": 1, "seconds": load_weights(first.final_weights)[1]["training"]["seconds"]}
+    assert load_weights(resumed.final_weights)[1]["training"]["before"] == expected
 
 
 def test_final_validation_is_logged(tmp_path):

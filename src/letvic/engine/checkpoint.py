@@ -79,6 +79,48 @@ def trained_totals(metadata: dict[str, Any]) -> tuple[int | None, float | None]:
             None if seconds is None else float(seconds) + float(before.get("seconds", 0.0)))
 
 
+def earlier_stages(init_metadata: dict[str, Any] | None) -> dict[str, Any]:
+    """What trained the weights a run starts from (its ``init_from`` checkpoint's metadata, over that
+    checkpoint's own earlier stages too): ``{"steps", "seconds"}``, recorded as ``training.before``;
+    {} without metadata or when it does not say."""
+    steps, seconds = trained_totals(init_metadata or {})
+    return {} if steps is None or seconds is None else {"steps": steps, "seconds": round(seconds, 1)}
+
+
+def init_from_name(path: str | Path) -> str:
+    """How a checkpoint records the one it started from: run folder and file name, not the local path
+    (``"letvic_small/final.safetensors"``)."""
+    return "/".join(Path(path).parts[-2:])
+
+
+def record_earlier_stages(path: str | Path, init_from: str | Path, out: str | Path | None = None) -> dict[str, Any]:
+    """Record in checkpoint ``path`` (written to ``out``, default in place) that its run started from the
+    weights of ``init_from``: ``training.before`` and ``training.init_from`` as the trainer writes them
+    today, for a checkpoint trained before it did. The tensors are copied unchanged. Returns the new
+    metadata.
+
+    Raises:
+        DataFormatError: a file is missing or unreadable, ``path`` has no ``training`` record, or it
+            already records different earlier stages (recording twice would count them twice).
+    """
+    path = Path(path)
+    tensors, metadata = load_weights(path)
+    _, init_metadata = load_weights(init_from)
+    training = metadata.get("training")
+    if not isinstance(training, dict):
+        raise DataFormatError(path, "no training record to add the earlier stages to", field="metadata.letvic.training")
+    before = earlier_stages(init_metadata)
+    if not before:
+        raise DataFormatError(Path(init_from), "its metadata does not say how many steps and seconds trained it",
+                              field="metadata.letvic.step / training.seconds")
+    if training.get("before") and training["before"] != before:
+        raise DataFormatError(path, f"already records earlier stages {training['before']} (not {before})",
+                              field="metadata.letvic.training.before")
+    metadata = metadata | {"training": training | {"before": before, "init_from": init_from_name(init_from)}}
+    save_weights(out if out is not None else path, tensors, metadata)
+    return metadata
+
+
 def save_training_state(path: str | Path, state: dict[str, Any]) -> None:
     """Atomically write optimiser / scheduler / RNG / data-position state (tensors and plain Python only)."""
     _atomic_write(Path(path), lambda tmp: torch.save(state, tmp))

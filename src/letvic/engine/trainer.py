@@ -27,8 +27,8 @@ from tqdm.auto import tqdm
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.spd_reader import SPDDataset
-from letvic.engine.checkpoint import (load_training_state, load_weights, save_training_state, save_weights,
-                                     trained_totals)
+from letvic.engine.checkpoint import (earlier_stages, init_from_name, load_training_state, load_weights,
+                                     save_training_state, save_weights)
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
@@ -232,14 +232,6 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     return {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
 
 
-def _earlier_stages(init_metadata: dict | None) -> dict:
-    """What trained the weights a run starts from (its ``init_from`` checkpoint's metadata, over that
-    run's own earlier stages too): ``{"steps", "seconds"}``, recorded as the checkpoint's
-    ``training.before``; {} without ``init_from`` or when its metadata does not say."""
-    steps, seconds = trained_totals(init_metadata or {})
-    return {} if steps is None or seconds is None else {"steps": steps, "seconds": round(seconds, 1)}
-
-
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
           stop_after: int | None = None) -> TrainResult:
     """Train on ``data`` (an SPD root) into run folder ``out``.
@@ -267,7 +259,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             model.load_state_dict(tensors)
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
-        earlier = _earlier_stages(init_metadata)
+        earlier = earlier_stages(init_metadata)
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -286,7 +278,11 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     step, epoch, pos, losses, seconds_before = 0, 0, 0, [], 0.0
     if resume:
         tensors, last_metadata = load_weights(out / "last.safetensors")
-        earlier = (last_metadata.get("training") or {}).get("before") or {}  # recorded when the run started
+        last_training = last_metadata.get("training") or {}
+        if "before" in last_training:  # recorded when the run started (init_from may have changed since)
+            earlier = last_training["before"] or {}
+        elif cfg.init_from and Path(cfg.init_from).is_file():  # a run started before the trainer recorded it
+            earlier = earlier_stages(load_weights(cfg.init_from)[1])
         model.load_state_dict(tensors)
         st = load_training_state(out / "last.state.pt")
         optimizer.load_state_dict(st["optimizer"])
@@ -306,8 +302,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             seconds = seconds_before + time.perf_counter() - start_time  # training wall time over all calls
             provenance = {"hardware": hardware, "horizon": total, "time_budget_s": cfg.time_budget_s,
                           "max_iters": cfg.max_iters, "seconds": round(seconds, 1),
-                          # the run folder and file name (not the whole local path): "letvic_small/final.safetensors"
-                          "init_from": "/".join(Path(cfg.init_from).parts[-2:]) if cfg.init_from else "",
+                          "init_from": init_from_name(cfg.init_from) if cfg.init_from else "",
                           "before": earlier}
             save_weights(path, model.state_dict(),
                          description | {"preset": cfg.preset, "step": step, "training": provenance})

@@ -1,0 +1,33 @@
+"""benchmarks/record_stages.py: adds the first stage to a second stage's checkpoint, errors name the file."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import torch
+
+from letvic.engine.checkpoint import load_weights, save_weights, trained_totals
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("record_stages", ROOT / "benchmarks" / "record_stages.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_record_stages_script(tmp_path, capsys):
+    for name, step, seconds in (("s1", 1667, 2503.9), ("s2", 1515, 2440.8)):
+        save_weights(tmp_path / name / "final.safetensors", {"w": torch.ones(2)},
+                     {"step": step, "training": {"seconds": seconds, "init_from": ""}})
+    out = tmp_path / "shipped.safetensors"
+    rs = _script()
+    assert rs.main([str(tmp_path / "s2" / "final.safetensors"), str(tmp_path / "s1" / "final.safetensors"),
+                    "--out", str(out)]) == 0
+    assert "3182 steps, 82 min over both stages" in capsys.readouterr().out
+    assert trained_totals(load_weights(out)[1]) == (3182, 2503.9 + 2440.8)
+    assert rs.main([str(out), str(tmp_path / "missing.safetensors")]) == 1
+    assert "missing.safetensors" in capsys.readouterr().err
