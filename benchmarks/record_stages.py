@@ -1,6 +1,6 @@
 """Record in a second-stage checkpoint the stage it started from (``training.before``), for checkpoints
 trained before the trainer recorded it, so that their steps and minutes count both stages (the suite's
-Checkpoints table, ``letvic model-info``). The tensors are copied unchanged; the file's sha256 changes,
+Checkpoints table, docs/training.md). The tensors are copied unchanged; the file's sha256 changes,
 so the suite re-tracks the model once.
 
     python benchmarks/record_stages.py runs/letvic_small_s2/final.safetensors runs/letvic_small/final.safetensors \\

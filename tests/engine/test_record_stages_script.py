@@ -28,6 +28,6 @@ def test_record_stages_script(tmp_path, capsys):
     assert rs.main([str(tmp_path / "s2" / "final.safetensors"), str(tmp_path / "s1" / "final.safetensors"),
                     "--out", str(out)]) == 0
     assert "3182 steps, 82 min over both stages" in capsys.readouterr().out
-    assert trained_totals(load_weights(out)[1]) == (3182, 2503.9 + 2440.8)
+    assert trained_totals(load_weights(out)[1]) == (3182, 4944.7)
     assert rs.main([str(out), str(tmp_path / "missing.safetensors")]) == 1
     assert "missing.safetensors" in capsys.readouterr().err

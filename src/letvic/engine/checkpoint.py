@@ -76,7 +76,7 @@ def trained_totals(metadata: dict[str, Any]) -> tuple[int | None, float | None]:
     before = training.get("before") or {}
     step, seconds = metadata.get("step"), training.get("seconds")
     return (None if step is None else int(step) + int(before.get("steps", 0)),
-            None if seconds is None else float(seconds) + float(before.get("seconds", 0.0)))
+            None if seconds is None else round(float(seconds) + float(before.get("seconds", 0.0)), 1))
 
 
 def earlier_stages(init_metadata: dict[str, Any] | None) -> dict[str, Any]:
