@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,14 +20,8 @@ def _digest(root: Path) -> dict[str, str]:
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
-def test_committed_fixture_is_the_script_output(tmp_path):
-    spec = importlib.util.spec_from_file_location("make_fixture", REPO / "scripts/make_fixture.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["make_fixture"] = module  # dataclasses look their module up there
-    try:
-        spec.loader.exec_module(module)
-    finally:
-        del sys.modules["make_fixture"]
+def test_committed_fixture_is_the_script_output(tmp_path, load_script):
+    module = load_script("scripts/make_fixture.py")
     module.make_fixture(tmp_path / "spd_mini")
     assert _digest(tmp_path / "spd_mini") == _digest(FIXTURE)
     assert sum(p.stat().st_size for p in FIXTURE.rglob("*") if p.is_file()) <= 2_000_000

@@ -2,29 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import torch
 
 from letvic.engine.checkpoint import load_weights, save_weights, trained_totals
 
-ROOT = Path(__file__).resolve().parents[2]
 
-
-def _script():
-    spec = importlib.util.spec_from_file_location("record_stages", ROOT / "benchmarks" / "record_stages.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_record_stages_script(tmp_path, capsys):
+def test_record_stages_script(tmp_path, capsys, load_script):
     for name, step, seconds in (("s1", 1667, 2503.9), ("s2", 1515, 2440.8)):
         save_weights(tmp_path / name / "final.safetensors", {"w": torch.ones(2)},
                      {"step": step, "training": {"seconds": seconds, "init_from": ""}})
     out = tmp_path / "shipped.safetensors"
-    rs = _script()
+    rs = load_script("benchmarks/record_stages.py")
     assert rs.main([str(tmp_path / "s2" / "final.safetensors"), str(tmp_path / "s1" / "final.safetensors"),
                     "--out", str(out)]) == 0
     assert "3182 steps, 82 min over both stages" in capsys.readouterr().out

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -14,15 +13,9 @@ ROOT = Path(__file__).resolve().parents[2]
 FIXTURE = ROOT / "tests" / "fixtures" / "spd_mini"
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("run_summary", ROOT / "benchmarks" / "run_summary.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
-
-def test_summary_of_a_run_and_errors_that_name_the_file(tmp_path, capsys):
-    rs = _script()
+def test_summary_of_a_run_and_errors_that_name_the_file(tmp_path, capsys, load_script):
+    rs = load_script("benchmarks/run_summary.py")
     train(FIXTURE, tmp_path / "run", TrainConfig.for_preset("tiny", [
         "clips.length=2", "num_workers=0", "max_iters=2", "log_every=1", "val_split=val"]), progress=False)
     line = rs.summary(tmp_path / "run", logs=1)
