@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
+from letvic.data.structures import CooperativeFrame, ObjectLabels
 from letvic.geometry.boxes import Boxes3D
 from letvic.geometry.transforms import make_transform
 from letvic.models.complexity import synthetic_frame
