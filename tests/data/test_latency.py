@@ -66,6 +66,9 @@ def test_frames_from_ms_uses_the_median_interval():
     assert frames_from_ms(140, ts) == 1
     assert frames_from_ms(300, [0.0, 0.05, 0.1]) == 6  # 20 Hz
     assert frames_from_ms(100, [5.0]) == 1  # single entry: 10 Hz assumed
+    five_hz = [0.2 * i for i in range(10)]
+    assert [frames_from_ms(ms, five_hz) for ms in (0, 100, 200, 300)] == [0, 1, 1, 2]  # ties: the longer delay
+    assert frames_from_ms(149, ts) == 1 and frames_from_ms(151, ts) == 2
     with pytest.raises(ValueError):
         frames_from_ms(-1, ts)
 

@@ -125,6 +125,10 @@ def test_latency_letvic_and_dair(tmp_path, two_sequences):
     ds = SPDDataset(root, latency_ms=200)
     assert [e.infrastructure_frame for e in ds.entries[:4]] == [None, None, "001000", "001001"]
     assert ds[3].latency_s == pytest.approx(0.23, abs=1e-5)
+    assert ds.stats.latency_rounded == 0
+    rounded = SPDDataset(root, latency_ms=150)  # 1.5 frames of 100 ms: the longer delay, with a warning
+    assert [e.infrastructure_frame for e in rounded.entries[:4]] == [None, None, "001000", "001001"]
+    assert rounded.stats.latency_rounded >= 1
 
 
 def test_latency_arguments_are_checked(tmp_path, two_sequences):

@@ -13,8 +13,11 @@ Two conventions exist (REFERENCE section 4); both keep the ground truth at vehic
   delay than requested.)
 
 A delay in milliseconds is turned into frames per sequence with the sequence's median vehicle frame
-interval: ``k = round(ms / 1000 / median(diff(t_v)))`` (0.1 s when a sequence has one entry). The
-latency actually applied, ``t_v - t_i``, is computed from the timestamps by the reader.
+interval (0.1 s when a sequence has one entry): the nearest whole frame, a half-frame tie taking the
+longer delay - at 5 Hz, 100 ms is 1 frame (200 ms) and 300 ms 2 frames (400 ms), whatever the float
+noise of the timestamps. The reader warns (``SPDDataset.stats.latency_rounded``) where the delay
+applied is not the one requested. The latency actually applied, ``t_v - t_i``, is computed from the
+timestamps by the reader.
 """
 
 from __future__ import annotations
@@ -66,8 +69,16 @@ class Pairing:
     status: PairingStatus
 
 
+def frame_interval_s(vehicle_timestamps_s: Sequence[float]) -> float:
+    """Median positive interval of a sequence's vehicle timestamps (seconds; 0.1 with fewer than two)."""
+    steps = np.diff(np.sort(np.asarray(vehicle_timestamps_s, dtype=np.float64)))
+    steps = steps[steps > 0]
+    return float(np.median(steps)) if steps.size else DEFAULT_FRAME_INTERVAL_S
+
+
 def frames_from_ms(latency_ms: float, vehicle_timestamps_s: Sequence[float]) -> int:
-    """Delay in frames for ``latency_ms`` at the median frame interval of a sequence.
+    """Delay in frames for ``latency_ms`` at the median frame interval of a sequence: the nearest whole
+    frame, a half-frame tie taking the longer delay (tolerant of float noise: 300 ms at 0.2 s is 2).
 
     Args:
         latency_ms: requested delay in milliseconds (>= 0).
@@ -78,11 +89,8 @@ def frames_from_ms(latency_ms: float, vehicle_timestamps_s: Sequence[float]) -> 
     """
     if latency_ms < 0:
         raise ValueError(f"latency must be >= 0 ms, got {latency_ms}")
-    ts = np.sort(np.asarray(vehicle_timestamps_s, dtype=np.float64))
-    steps = np.diff(ts)
-    steps = steps[steps > 0]
-    interval = float(np.median(steps)) if steps.size else DEFAULT_FRAME_INTERVAL_S
-    return int(round(latency_ms / 1000.0 / interval))
+    frames = latency_ms / 1000.0 / frame_interval_s(vehicle_timestamps_s)
+    return int(np.floor(frames + 0.5 + 1e-6))
 
 
 def _range_start(frame_num: int, valid_ranges: Sequence[tuple[int, int]]) -> int | None:

@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from letvic.data.classes import ClassMapping
-from letvic.data.latency import LatencyConvention, Pairing, PairingStatus, frames_from_ms, pair_sequence
+from letvic.data.latency import (LatencyConvention, Pairing, PairingStatus, frame_interval_s, frames_from_ms,
+                                 pair_sequence)
 from letvic.data.pcd import read_pcd_with_count
 from letvic.data.spd_calib import CalibKind, read_calibration, read_json
 from letvic.data.spd_writer import COOPERATIVE_DIR, DATA_INFO, SIDE_DIRS, SPLIT_FILE
@@ -72,6 +73,8 @@ class ReaderStats:
         zero_size_boxes: label boxes dropped for a zero (or negative) dimension.
         unmapped_types: label boxes dropped because the class mapping does not map their type.
         nan_points: point rows dropped for a non-finite x, y or z.
+        latency_rounded: sequences whose frame interval is not a divisor of the requested delay in
+            milliseconds, so that the delay applied is the nearest whole frame (``letvic.data.latency``).
     """
 
     missing_infrastructure_frames: int = 0
@@ -80,6 +83,7 @@ class ReaderStats:
     zero_size_boxes: int = 0
     unmapped_types: int = 0
     nan_points: int = 0
+    latency_rounded: int = 0
 
 
 @dataclass(frozen=True)
@@ -225,7 +229,12 @@ class SPDDataset:
         for seq_id in sorted(by_sequence):
             seq_rows = sorted(by_sequence[seq_id], key=lambda r: self._vehicle[r[0]].timestamp)
             if latency_ms is not None:
-                k = frames_from_ms(latency_ms, [self._vehicle[r[0]].timestamp for r in seq_rows])
+                times = [self._vehicle[r[0]].timestamp for r in seq_rows]
+                k, interval_ms = frames_from_ms(latency_ms, times), 1000.0 * frame_interval_s(times)
+                if abs(k * interval_ms - latency_ms) > 1.0:
+                    self._count("latency_rounded", seq_id,
+                                message=f"sequence {seq_id}: a latency of {latency_ms:g} ms is not a whole number of its "
+                                        f"{interval_ms:.0f} ms frames; using {k} frame(s) = {k * interval_ms:.0f} ms")
             else:
                 k = int(latency_frames)
             sync = [r[2] for r in seq_rows]
