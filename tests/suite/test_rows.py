@@ -19,6 +19,8 @@ def test_recovered_share():
     assert recovered_share(0.7, 0.3, 0.6) == pytest.approx(4 / 3)  # better than the error-free model
     assert recovered_share(0.5, 0.3, 0.3) is None  # the error costs nothing: undefined
     assert recovered_share(0.5, 0.4, 0.3) is None  # negative cost: undefined
+    assert recovered_share(0.156, 0.160, 0.161) is None  # a cost under 1 point: the share would be noise
+    assert recovered_share(0.165, 0.160, 0.170) == pytest.approx(0.5)  # 1 point: given
     assert recovered_share(None, 0.3, 0.6) is None and recovered_share(0.5, 0.3, None) is None
     assert recovered_share(math.nan, 0.3, 0.6) is None
 

@@ -95,21 +95,27 @@ class CostRow:
         return asdict(self)
 
 
+MIN_RECOVERABLE_COST = 0.01
+"""Smallest cost of the calibration error (1 point of mAP / AMOTA) for which a recovered share is given:
+below it the share divides run-to-run noise by a near-zero cost (0.001 of cost turned a 0.003 mAP
+difference into "-3.3")."""
+
+
 def recovered_share(value_mode: float | None, value_none: float | None, value_upper: float | None,
-                    min_cost: float = 1e-9) -> float | None:
+                    min_cost: float = MIN_RECOVERABLE_COST) -> float | None:
     """``(mode - none) / (upper - none)``: the share of the calibration error's cost a mode recovers.
 
     ``none`` is the uncompensated model on data with calibration error, ``upper`` the same model on the
     same scenes without error (what perfect calibration gives). 1.0 recovers everything, 0.0 nothing,
-    negative is worse than no compensation. None when an input is missing or the error costs nothing
-    (``upper - none <= min_cost``: the share is undefined).
+    negative is worse than no compensation. None when an input is missing or the error costs (next to)
+    nothing (``upper - none < min_cost``: the share is undefined or noise).
     """
     if value_mode is None or value_none is None or value_upper is None:
         return None
     if any(isinstance(v, float) and math.isnan(v) for v in (value_mode, value_none, value_upper)):
         return None
     cost = value_upper - value_none
-    if cost <= min_cost:
+    if cost < min_cost:
         return None
     return (value_mode - value_none) / cost
 

@@ -207,7 +207,7 @@ def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: di
         if suite == "cec":
             lines += cec_table(rows, latencies, cec_none_model)
             lines += ["", "recovered = (mode - none) / (none without error - none), at the same latency; "
-                      "'-' where the error costs nothing or a row is missing.", ""]
+                      "'-' where the error costs less than 1 point (the share would be noise) or a row is missing.", ""]
             lines += ["### with calibration error", ""] + detail_table(rs, "main")
             lines += ["", "### same scenes without calibration error", ""] + detail_table(rs, "clean")
         else:
