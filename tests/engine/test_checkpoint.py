@@ -103,3 +103,20 @@ def test_record_earlier_stages_errors_name_the_file(tmp_path):
         record_earlier_stages(tmp_path / "old.safetensors", tmp_path / "b.safetensors")
     with pytest.raises(DataFormatError, match="missing.safetensors.*not found"):
         record_earlier_stages(tmp_path / "b.safetensors", tmp_path / "missing.safetensors")
+
+
+def test_load_metadata_reads_no_tensors_and_names_bad_files(tmp_path):
+    from letvic.engine.checkpoint import load_metadata
+
+    _stage(tmp_path / "m.safetensors", 4, 2.0)
+    assert load_metadata(tmp_path / "m.safetensors") == load_weights(tmp_path / "m.safetensors")[1]
+    with pytest.raises(DataFormatError, match="missing.safetensors.*not found"):
+        load_metadata(tmp_path / "missing.safetensors")
+    (tmp_path / "bad.safetensors").write_bytes(b"\x00" * 20)
+    with pytest.raises(DataFormatError, match="bad.safetensors.*not a readable"):
+        load_metadata(tmp_path / "bad.safetensors")
+    from safetensors.torch import save_file
+
+    save_file({"w": torch.zeros(1)}, str(tmp_path / "plain.safetensors"))
+    with pytest.raises(DataFormatError, match="plain.safetensors.*metadata.letvic"):
+        load_metadata(tmp_path / "plain.safetensors")

@@ -45,19 +45,14 @@ def save_weights(path: str | Path, state_dict: dict[str, torch.Tensor], metadata
     _atomic_write(path, lambda tmp: save_file(tensors, tmp, metadata={"letvic": json.dumps(metadata)}))
 
 
-def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """Read a weights file written by :func:`save_weights`: (state dict on CPU, metadata).
-
-    Raises:
-        DataFormatError: if the file is missing, not a safetensors file, or lacks letvic metadata.
-    """
+def _read(path: str | Path, with_tensors: bool) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise DataFormatError(path, "checkpoint file not found")
     try:
         with safe_open(str(path), framework="pt", device="cpu") as f:
             raw = (f.metadata() or {}).get("letvic")
-            tensors = {k: f.get_tensor(k) for k in f.keys()}
+            tensors = {k: f.get_tensor(k) for k in f.keys()} if with_tensors else {}
     except (SafetensorError, OSError, ValueError) as exc:
         raise DataFormatError(path, f"not a readable safetensors checkpoint ({exc})") from None
     if raw is None:
@@ -67,6 +62,24 @@ def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, A
     except json.JSONDecodeError as exc:
         raise DataFormatError(path, f"metadata is not valid JSON ({exc})", field="metadata.letvic") from None
     return tensors, metadata
+
+
+def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Read a weights file written by :func:`save_weights`: (state dict on CPU, metadata).
+
+    Raises:
+        DataFormatError: if the file is missing, not a safetensors file, or lacks letvic metadata.
+    """
+    return _read(path, with_tensors=True)
+
+
+def load_metadata(path: str | Path) -> dict[str, Any]:
+    """The metadata of a weights file written by :func:`save_weights`, without reading its tensors.
+
+    Raises:
+        DataFormatError: as :func:`load_weights`.
+    """
+    return _read(path, with_tensors=False)[1]
 
 
 def trained_totals(metadata: dict[str, Any]) -> tuple[int | None, float | None]:
@@ -105,7 +118,7 @@ def record_earlier_stages(path: str | Path, init_from: str | Path, out: str | Pa
     """
     path = Path(path)
     tensors, metadata = load_weights(path)
-    _, init_metadata = load_weights(init_from)
+    init_metadata = load_metadata(init_from)
     training = metadata.get("training")
     if not isinstance(training, dict):
         raise DataFormatError(path, "no training record to add the earlier stages to", field="metadata.letvic.training")

@@ -27,8 +27,8 @@ from tqdm.auto import tqdm
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.spd_reader import SPDDataset
-from letvic.engine.checkpoint import (earlier_stages, init_from_name, load_training_state, load_weights,
-                                     save_training_state, save_weights)
+from letvic.engine.checkpoint import (earlier_stages, init_from_name, load_metadata, load_training_state,
+                                     load_weights, save_training_state, save_weights)
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
@@ -282,7 +282,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         if "before" in last_training:  # recorded when the run started (init_from may have changed since)
             earlier = last_training["before"] or {}
         elif cfg.init_from and Path(cfg.init_from).is_file():  # a run started before the trainer recorded it
-            earlier = earlier_stages(load_weights(cfg.init_from)[1])
+            earlier = earlier_stages(load_metadata(cfg.init_from))
         model.load_state_dict(tensors)
         st = load_training_state(out / "last.state.pt")
         optimizer.load_state_dict(st["optimizer"])

@@ -13,7 +13,6 @@ trainer's ``training`` record) and reported with every row.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,13 +63,14 @@ class CheckpointInfo:
 
 
 def checkpoint_metadata(path: Path) -> dict:
-    """The letvic metadata of a safetensors checkpoint without reading its tensors ({} if unreadable)."""
-    from safetensors import safe_open
+    """The letvic metadata of a safetensors checkpoint without reading its tensors ({} if unreadable:
+    the loader reports it later)."""
+    from letvic.engine.checkpoint import load_metadata
+    from letvic.errors import DataFormatError
 
     try:
-        with safe_open(str(path), framework="pt", device="cpu") as f:
-            return json.loads((f.metadata() or {}).get("letvic", "{}"))
-    except Exception:  # noqa: BLE001 - any unreadable file is reported by the loader later
+        return load_metadata(path)
+    except DataFormatError:
         return {}
 
 
