@@ -16,10 +16,11 @@
 #
 # Resumable like benchmarks/train_suite_models.sh (a run with final.safetensors is skipped, one with
 # a last checkpoint resumed). Writes runs/bigerr_<name>/, the fine-tuned checkpoints under the suite's
-# names into runs/bigerr_assets/ (they are not shipped), and the suite's output into bench_bigerr_ft/.
+# names into runs/bigerr_assets/ (they are not shipped), and the suite's output into OUT.
 #
 # Environment: MODES, BIGERR (default /work/data/sim_benchmark_bigerr), CLEAN (default
-# benchmark_out/data/benchmark_noerror: `letvic benchmark` simulates it), RUNS (default runs).
+# benchmark_out/data/benchmark_noerror: `letvic benchmark` simulates it), RUNS (default runs), ASSETS
+# (default src/letvic/assets/models), OUT (default bench_bigerr_ft).
 set -euo pipefail
 
 STEPS=${1:-700}
@@ -27,27 +28,30 @@ read -r -a MODES <<<"${MODES:-none global predicted}"
 BIGERR=${BIGERR:-/work/data/sim_benchmark_bigerr}
 CLEAN=${CLEAN:-benchmark_out/data/benchmark_noerror}
 RUNS=${RUNS:-runs}
-ASSETS=src/letvic/assets/models
+ASSETS=${ASSETS:-src/letvic/assets/models}
+OUT=${OUT:-bench_bigerr_ft}
 OUT_ASSETS="$RUNS/bigerr_assets"
 
 if [[ ! -d "$CLEAN" ]]; then
     echo "$CLEAN is missing: run 'letvic benchmark --suite cec --out benchmark_out' first (it simulates it)" >&2
     exit 2
 fi
+names=()
+for mode in "${MODES[@]}"; do
+    names+=("letvic_small_cec_$mode")
+    if [[ ! -f "$ASSETS/letvic_small_cec_$mode.safetensors" ]]; then
+        echo "$ASSETS/letvic_small_cec_$mode.safetensors is missing: train it first (benchmarks/train_suite_models.sh)" >&2
+        exit 2
+    fi
+done
 if [[ ! -f "$BIGERR/letvic_simulation.json" ]]; then
     letvic simulate "$BIGERR" --preset benchmark --calib-error-m 3 --calib-error-deg 2 \
         --system-error-fraction 0 --no-progress
 fi
 
 mkdir -p "$OUT_ASSETS"
-names=()
-for mode in "${MODES[@]}"; do
-    name="letvic_small_cec_$mode"
-    names+=("$name")
-    if [[ ! -f "$ASSETS/$name.safetensors" ]]; then
-        echo "$ASSETS/$name.safetensors is missing: train it first (benchmarks/train_suite_models.sh)" >&2
-        exit 2
-    fi
+for name in "${names[@]}"; do
+    mode=${name#letvic_small_cec_}
     out="$RUNS/bigerr_$name"
     if [[ -f "$out/final.safetensors" ]]; then
         echo "[$(date +%T)] $out: finished, skipped"
@@ -67,5 +71,5 @@ done
 echo "[$(date +%T)] CEC suite on $BIGERR"
 letvic benchmark --suite cec --data "$BIGERR" --clean-data "$CLEAN" --latencies 0 \
     --models "$(IFS=,; echo "${names[*]}")" --assets "$OUT_ASSETS" \
-    --out bench_bigerr_ft --threads 1 --visual-frames 0 --no-progress
-echo "[$(date +%T)] done: bench_bigerr_ft/results.md"
+    --out "$OUT" --threads 1 --visual-frames 0 --no-progress
+echo "[$(date +%T)] done: $OUT/results.md"
