@@ -37,12 +37,14 @@ def _row(model, dataset, ms, mAP, AMOTA=0.1, suite="cec", status="ok"):
 def test_cec_table_uses_the_none_mode_with_and_without_error():
     rows = [_row("cec_none", "main", 0, 0.30, 0.10), _row("cec_none", "clean", 0, 0.60, 0.40),
             _row("cec_global", "main", 0, 0.45, 0.25), _row("cec_global", "clean", 0, 0.62, 0.41),
-            _row("cec_predicted", "main", 0, None, None, status="not available (run with --train)")]
+            _row("cec_predicted", "main", 0, None, None, status="not available (run with --train)"),
+            _row("cec_per_query", "main", 0, 0.35, 0.15)]  # its error-free row is missing
     lines = cec_table(rows, [0], "cec_none")
     body = {line.split(" | ")[0].strip("| "): [c.strip() for c in line.strip("|").split("|")] for line in lines[2:]}
-    assert body["cec none"][3:9] == ["0.300", "0.600", "0.00", "0.100", "0.400", "0.00"]
-    assert body["cec global"][3:9] == ["0.450", "0.620", "0.50", "0.250", "0.410", "0.50"]
+    assert body["cec none"][3:11] == ["0.300", "0.600", "30.0", "0.00", "0.100", "0.400", "30.0", "0.00"]
+    assert body["cec global"][3:11] == ["0.450", "0.620", "17.0", "0.50", "0.250", "0.410", "16.0", "0.50"]
     assert body["cec predicted"][2] == "not available (run with --train)"
+    assert body["cec per query"][3:7] == ["0.350", "-", "-", "0.17"]
     assert find_row(rows, "cec", "cec_global", "clean", 0).mAP == 0.62 and find_row(rows, "cec", "x", "main", 0) is None
 
 

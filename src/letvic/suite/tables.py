@@ -71,7 +71,8 @@ def detail_table(rows: list[ResultRow], dataset: str) -> list[str]:
 
 
 def cec_table(rows: list[ResultRow], latencies: Sequence[int], none_model: str) -> list[str]:
-    """Per CEC mode and latency: mAP and AMOTA with / without calibration error, and the recovered share."""
+    """Per CEC mode and latency: mAP and AMOTA with / without calibration error, what the error costs
+    the mode itself (points, without - with) and the recovered share (measured against ``none``)."""
     body = []
     for model, display in _models([r for r in rows if r.suite == "cec"]):
         for ms in latencies:
@@ -80,18 +81,21 @@ def cec_table(rows: list[ResultRow], latencies: Sequence[int], none_model: str) 
             base = find_row(rows, "cec", none_model, "main", ms)
             upper = find_row(rows, "cec", none_model, "clean", ms)
             if err is None or not err.ok:
-                body.append([display, str(ms), err.status if err else "-"] + ["-"] * 6)
+                body.append([display, str(ms), err.status if err else "-"] + ["-"] * 8)
                 continue
 
             def val(r, m):
                 return getattr(r, m) if r is not None and r.ok else None
 
-            body.append([display, str(ms), "ok", fmt(err.mAP), fmt(val(clean, "mAP")),
-                         fmt(recovered_share(err.mAP, val(base, "mAP"), val(upper, "mAP")), 2),
-                         fmt(err.AMOTA), fmt(val(clean, "AMOTA")),
-                         fmt(recovered_share(err.AMOTA, val(base, "AMOTA"), val(upper, "AMOTA")), 2)])
-    return _table(["model", "latency ms", "status", "mAP (calib. error)", "mAP (no error)", "recovered mAP",
-                   "AMOTA (calib. error)", "AMOTA (no error)", "recovered AMOTA"], body)
+            def metric(m):
+                own = val(clean, m)
+                return [fmt(getattr(err, m)), fmt(own),
+                        fmt(None if own is None or getattr(err, m) is None else 100.0 * (own - getattr(err, m)), 1),
+                        fmt(recovered_share(getattr(err, m), val(base, m), val(upper, m)), 2)]
+            body.append([display, str(ms), "ok"] + metric("mAP") + metric("AMOTA"))
+    return _table(["model", "latency ms", "status", "mAP (calib. error)", "mAP (no error)", "mAP cost, points",
+                   "recovered mAP", "AMOTA (calib. error)", "AMOTA (no error)", "AMOTA cost, points",
+                   "recovered AMOTA"], body)
 
 
 def cost_table(costs: list[CostRow]) -> list[str]:
@@ -206,8 +210,11 @@ def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: di
         lines += ["", f"## {titles.get(suite, suite)}", ""]
         if suite == "cec":
             lines += cec_table(rows, latencies, cec_none_model)
-            lines += ["", "recovered = (mode - none) / (none without error - none), at the same latency; "
-                      "'-' where the error costs less than 1 point (the share would be noise) or a row is missing.", ""]
+            lines += ["", "cost = the mode without error - with error, in points (what the error costs this mode); "
+                      "recovered = (mode - none) / (none without error - none), at the same latency; "
+                      "'-' where the error costs `none` less than 1 point (the share would be noise) or a row is "
+                      "missing. A mode that is better than `none` on both data sets scores a high share while the "
+                      "error costs it as much: read the two columns together.", ""]
             lines += ["### with calibration error", ""] + detail_table(rs, "main")
             lines += ["", "### same scenes without calibration error", ""] + detail_table(rs, "clean")
         else:
