@@ -28,6 +28,7 @@ def test_recovered_share():
 def test_fmt():
     assert fmt(None) == "-" and fmt(math.nan) == "-"
     assert fmt(0.12345) == "0.123" and fmt(3) == "3" and fmt(4.0, 0) == "4" and fmt(0.5, 2) == "0.50"
+    assert fmt(-0.04, 1) == "0.0" and fmt(-0.2, 0) == "0" and fmt(-0.06, 1) == "-0.1"
 
 
 def _row(model, dataset, ms, mAP, AMOTA=0.1, suite="cec", status="ok"):

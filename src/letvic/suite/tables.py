@@ -20,12 +20,15 @@ CEC_NONE = "none"
 
 
 def fmt(value, digits: int = 3) -> str:
-    """A table cell: "-" for None / NaN, integers without decimals, floats at ``digits``."""
+    """A table cell: "-" for None / NaN, integers without decimals, floats at ``digits`` (a value that
+    rounds to zero without its sign)."""
     if value is None or (isinstance(value, float) and value != value):
         return "-"
     if isinstance(value, int) or (isinstance(value, float) and digits == 0):
-        return f"{value:.0f}"
-    return f"{value:.{digits}f}"
+        text = f"{value:.0f}"
+    else:
+        text = f"{value:.{digits}f}"
+    return text.lstrip("-") if float(text) == 0 else text  # no "-0.0"
 
 
 def _table(header: Sequence[str], body: list[list[str]]) -> list[str]:
@@ -88,10 +91,9 @@ def cec_table(rows: list[ResultRow], latencies: Sequence[int], none_model: str) 
                 return getattr(r, m) if r is not None and r.ok else None
 
             def metric(m):
-                own = val(clean, m)
-                return [fmt(getattr(err, m)), fmt(own),
-                        fmt(None if own is None or getattr(err, m) is None else 100.0 * (own - getattr(err, m)), 1),
-                        fmt(recovered_share(getattr(err, m), val(base, m), val(upper, m)), 2)]
+                mine, own = getattr(err, m), val(clean, m)
+                cost = None if mine is None or own is None else 100.0 * (own - mine)
+                return [fmt(mine), fmt(own), fmt(cost, 1), fmt(recovered_share(mine, val(base, m), val(upper, m)), 2)]
             body.append([display, str(ms), "ok"] + metric("mAP") + metric("AMOTA"))
     return _table(["model", "latency ms", "status", "mAP (calib. error)", "mAP (no error)", "mAP cost, points",
                    "recovered mAP", "AMOTA (calib. error)", "AMOTA (no error)", "AMOTA cost, points",
