@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from letvic.data.latency import LatencyConvention, PairingStatus, frames_from_ms, pair_sequence
+from letvic.data.latency import LatencyConvention, PairingStatus, frame_interval_s, frames_at_interval, pair_sequence
 
 SYNC = ["000100", "000101", "000102", "000103"]
 KNOWN = set(SYNC) | {"000098", "000099"}  # two earlier infrastructure frames exist on disk
@@ -57,6 +57,11 @@ def test_missing_frames():
     # LET-VIC k=1 over an entry that names no frame
     out = pair_sequence(sync, 1, LatencyConvention.LETVIC, known)
     assert _ids(out) == [None, "000100", None, "000102"]
+
+
+def frames_from_ms(latency_ms, vehicle_timestamps_s):
+    """What the reader does per sequence."""
+    return frames_at_interval(latency_ms, frame_interval_s(vehicle_timestamps_s))
 
 
 def test_frames_from_ms_uses_the_median_interval():

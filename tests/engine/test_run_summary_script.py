@@ -13,7 +13,6 @@ ROOT = Path(__file__).resolve().parents[2]
 FIXTURE = ROOT / "tests" / "fixtures" / "spd_mini"
 
 
-
 def test_summary_of_a_run_and_errors_that_name_the_file(tmp_path, capsys, load_script):
     rs = load_script("benchmarks/run_summary.py")
     train(FIXTURE, tmp_path / "run", TrainConfig.for_preset("tiny", [

@@ -76,21 +76,16 @@ def frame_interval_s(vehicle_timestamps_s: Sequence[float]) -> float:
     return float(np.median(steps)) if steps.size else DEFAULT_FRAME_INTERVAL_S
 
 
-def frames_from_ms(latency_ms: float, vehicle_timestamps_s: Sequence[float]) -> int:
-    """Delay in frames for ``latency_ms`` at the median frame interval of a sequence: the nearest whole
+def frames_at_interval(latency_ms: float, interval_s: float) -> int:
+    """Delay in frames for ``latency_ms`` at frames ``interval_s`` seconds apart: the nearest whole
     frame, a half-frame tie taking the longer delay (tolerant of float noise: 300 ms at 0.2 s is 2).
-
-    Args:
-        latency_ms: requested delay in milliseconds (>= 0).
-        vehicle_timestamps_s: the sequence's cooperative-entry vehicle timestamps in seconds.
 
     Raises:
         ValueError: negative delay.
     """
     if latency_ms < 0:
         raise ValueError(f"latency must be >= 0 ms, got {latency_ms}")
-    frames = latency_ms / 1000.0 / frame_interval_s(vehicle_timestamps_s)
-    return int(np.floor(frames + 0.5 + 1e-6))
+    return int(np.floor(latency_ms / 1000.0 / interval_s + 0.5 + 1e-6))
 
 
 def _range_start(frame_num: int, valid_ranges: Sequence[tuple[int, int]]) -> int | None:

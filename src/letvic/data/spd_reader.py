@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from letvic.data.classes import ClassMapping
-from letvic.data.latency import (LatencyConvention, Pairing, PairingStatus, frame_interval_s, frames_from_ms,
+from letvic.data.latency import (LatencyConvention, Pairing, PairingStatus, frame_interval_s, frames_at_interval,
                                  pair_sequence)
 from letvic.data.pcd import read_pcd_with_count
 from letvic.data.spd_calib import CalibKind, read_calibration, read_json
@@ -229,8 +229,8 @@ class SPDDataset:
         for seq_id in sorted(by_sequence):
             seq_rows = sorted(by_sequence[seq_id], key=lambda r: self._vehicle[r[0]].timestamp)
             if latency_ms is not None:
-                times = [self._vehicle[r[0]].timestamp for r in seq_rows]
-                k, interval_ms = frames_from_ms(latency_ms, times), 1000.0 * frame_interval_s(times)
+                interval_s = frame_interval_s([self._vehicle[r[0]].timestamp for r in seq_rows])
+                k, interval_ms = frames_at_interval(latency_ms, interval_s), 1000.0 * interval_s
                 if abs(k * interval_ms - latency_ms) > 1.0:
                     self._count("latency_rounded", seq_id,
                                 message=f"sequence {seq_id}: a latency of {latency_ms:g} ms is not a whole number of its "
