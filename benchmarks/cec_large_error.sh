@@ -14,9 +14,10 @@
 # a fixed offset (global, per_query) can at best learn its mean; `predicted` reads the features and
 # can follow it.
 #
-# Resumable like benchmarks/train_suite_models.sh (a run with final.safetensors is skipped, one with
-# a last checkpoint resumed). Writes runs/bigerr_<name>/, the fine-tuned checkpoints under the suite's
-# names into runs/bigerr_assets/ (they are not shipped), and the suite's output into OUT.
+# Resumable like benchmarks/train_suite_models.sh (benchmarks/train_run.sh: a run with
+# final.safetensors is skipped, one with a last checkpoint resumed). Writes runs/bigerr_<name>/, the
+# fine-tuned checkpoints under the suite's names into runs/bigerr_assets/ (they are not shipped), and
+# the suite's output into OUT.
 #
 # Environment: MODES, BIGERR (default /work/data/sim_benchmark_bigerr), CLEAN (default
 # benchmark_out/data/benchmark_noerror: `letvic benchmark` simulates it), RUNS (default runs), ASSETS
@@ -31,6 +32,8 @@ RUNS=${RUNS:-runs}
 ASSETS=${ASSETS:-src/letvic/assets/models}
 OUT=${OUT:-bench_bigerr_ft}
 OUT_ASSETS="$RUNS/bigerr_assets"
+# train NAME DATA ARGS...: start, resume or skip runs/NAME
+source "$(dirname "${BASH_SOURCE[0]}")/train_run.sh"
 
 if [[ ! -d "$CLEAN" ]]; then
     echo "$CLEAN is missing: run 'letvic benchmark --suite cec --out benchmark_out' first (it simulates it)" >&2
@@ -52,20 +55,10 @@ fi
 mkdir -p "$OUT_ASSETS"
 for name in "${names[@]}"; do
     mode=${name#letvic_small_cec_}
-    out="$RUNS/bigerr_$name"
-    if [[ -f "$out/final.safetensors" ]]; then
-        echo "[$(date +%T)] $out: finished, skipped"
-    elif [[ -f "$out/last.safetensors" && -f "$out/config.json" ]]; then
-        echo "[$(date +%T)] $out: resuming"
-        letvic train --data "$BIGERR" --out "$out" --resume --no-progress >>"$out.log" 2>&1
-    else
-        echo "[$(date +%T)] $out: fine-tuning $name for $STEPS steps"
-        letvic train --data "$BIGERR" --out "$out" --preset small --set model.encoder.cec="$mode" \
-            --set max_iters="$STEPS" --set time_budget_s=0 --set optim.lr=5e-4 --set optim.warmup_iters=50 \
-            --set init_from="$ASSETS/$name.safetensors" --set checkpoint_every=200 \
-            --set threads=1 --set num_workers=1 --set log_every=20 --no-progress >>"$out.log" 2>&1
-    fi
-    cp "$out/final.safetensors" "$OUT_ASSETS/$name.safetensors"
+    train "bigerr_$name" "$BIGERR" --preset small --set model.encoder.cec="$mode" \
+        --set max_iters="$STEPS" --set time_budget_s=0 --set optim.lr=5e-4 --set optim.warmup_iters=50 \
+        --set init_from="$ASSETS/$name.safetensors" --set checkpoint_every=200
+    cp "$RUNS/bigerr_$name/final.safetensors" "$OUT_ASSETS/$name.safetensors"
 done
 
 echo "[$(date +%T)] CEC suite on $BIGERR"

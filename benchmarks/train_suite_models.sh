@@ -32,27 +32,8 @@ set -euo pipefail
 DATA=${DATA:-/work/data/sim_benchmark}
 SPARSE_DATA=${SPARSE_DATA:-/work/data/sim_sparse}
 RUNS=${RUNS:-runs}
-COMMON=(--set threads=1 --set num_workers=1 --set log_every=20 --no-progress)
-
 # train NAME DATA ARGS...: start, resume or skip runs/NAME
-train() {
-    local name=$1 data=$2
-    shift 2
-    local out="$RUNS/$name"
-    if [[ -f "$out/final.safetensors" ]]; then
-        echo "[$(date +%T)] $name: finished, skipped"
-        return
-    fi
-    if [[ -f "$out/last.safetensors" && -f "$out/config.json" ]]; then
-        echo "[$(date +%T)] $name: resuming"
-        letvic train --data "$data" --out "$out" --resume --no-progress >>"$out.log" 2>&1
-    else
-        echo "[$(date +%T)] $name: starting"
-        mkdir -p "$RUNS"
-        letvic train --data "$data" --out "$out" "${COMMON[@]}" "$@" >>"$out.log" 2>&1
-    fi
-    echo "[$(date +%T)] $name: done"
-}
+source "$(dirname "${BASH_SOURCE[0]}")/train_run.sh"
 
 # exclusive NAME COMMAND...: run COMMAND holding runs/NAME.lock (its training processes inherit it), or
 # skip it when another lane holds the lock
