@@ -135,3 +135,20 @@ def test_objects_without_track_id_are_never_inherited():
     a2 = m.assign(_cands([[10, 0, 0], [-10, 5, 0], [10, 0, 0], [-10, 5, 0]], [True, True, False, False],
                          a1.ids.tolist() + [-1, -1]), gt)
     assert a2.ids[:2].tolist() == [-1, -1] and (a2.ids[2:] >= 0).all()
+
+
+def test_iou_cost_and_loss_are_off_by_default_and_favour_overlap():
+    from dataclasses import replace
+
+    gt = _gt([[10, 0, 0]], ["a"])
+    # two new queries, equally far in L1 (1 m in x vs 0.5 + 0.5 m), but the first overlaps more in BEV
+    c = _cands([[11.0, 0, 0], [10.5, 0.5, 0]], [False, False], [-1, -1])
+    plain = ClipMatcher(LossConfig(), K).frame_loss(c, gt, torch.tensor([0, -1]))
+    with_iou = ClipMatcher(replace(LossConfig(), iou_weight=1.0), K).frame_loss(c, gt, torch.tensor([0, -1]))
+    # GIoU of a 4 x 2 box shifted 1 m along its length: 6 / 10 = 0.6 -> loss 0.4 per layer (1 GT)
+    torch.testing.assert_close(with_iou.box - plain.box, torch.full((2,), 0.4))
+    # matching: query B (1 m along the length, GIoU 0.6) against query A (0.45 m + 0.5 m, GIoU ~0.5, a
+    # slightly smaller L1): L1 alone picks A, the GIoU cost picks B
+    c = _cands([[10.45, 0.5, 0], [11.0, 0, 0]], [False, False], [-1, -1])
+    assert ClipMatcher(LossConfig(), K).match(c, gt).tolist() == [0, -1]
+    assert ClipMatcher(replace(LossConfig(), match_iou_cost=1.0), K).match(c, gt).tolist() == [-1, 0]

@@ -73,3 +73,33 @@ def test_normalisation_round_trip():
     assert torch.allclose(n[0], torch.zeros(3))
     assert torch.allclose(normalized_to_metric(n, grid), xyz, atol=1e-5)
     assert torch.isfinite(inverse_sigmoid(torch.tensor([0.0, 1.0]))).all()
+
+
+def test_cell_refinement_moves_the_reference_by_the_head_output_in_cells():
+    from dataclasses import replace
+
+    from letvic.models.config import CenterRefinement
+
+    cfg = tiny()
+    c = cfg.encoder.embed_dims
+    h, w = cfg.encoder.bev_shape
+    torch.manual_seed(0)
+    dec = TrackDecoder(replace(cfg.decoder, refinement=CenterRefinement.CELLS), c, cfg.encoder.grid).eval()
+    heads = DetectionHeads(c, 4, cfg.decoder.num_layers)
+    with torch.no_grad():
+        for box in heads.box:  # every layer moves x by +1 cell and y by -0.5 cell, z not at all
+            box.out.bias[[0, 1]] = torch.tensor([1.0, -0.5])
+    ref = torch.tensor([[[0.5, 0.5, 0.5]]])
+    out = dec(torch.randn(1, 1, c), torch.randn(1, 1, c), ref, torch.randn(1, h * w, c), (h, w), heads)
+    L = cfg.decoder.num_layers
+    expect = torch.tensor([0.5 + L / w, 0.5 - 0.5 * L / h, 0.5])
+    torch.testing.assert_close(out.references[-1, 0, 0], expect)
+    # metric: one cell is the grid's cell size
+    cell = cfg.encoder.grid.size_x / w
+    torch.testing.assert_close(out.box_codes[-1, 0, 0, 0] - out.box_codes[0, 0, 0, 0],
+                               torch.tensor((L - 1) * cell), atol=1e-4, rtol=0)
+    # the default (release) refinement moves it in inverse-sigmoid space: a different place
+    rel = TrackDecoder(cfg.decoder, c, cfg.encoder.grid).eval()
+    rel.load_state_dict(dec.state_dict())
+    other = rel(torch.randn(1, 1, c), torch.randn(1, 1, c), ref, torch.randn(1, h * w, c), (h, w), heads)
+    assert not torch.allclose(other.references[-1, 0, 0], expect, atol=1e-3)

@@ -125,3 +125,76 @@ def test_heatmap_loss_enters_the_clip_loss_and_reaches_the_head():
         assert "encoder=model.cfg.encoder" in str(exc)
     else:
         raise AssertionError("expected a ValueError")
+
+
+def test_offset_targets_are_centre_minus_cell_centre_in_cells():
+    from letvic.models.heatmap import offset_loss, offset_targets
+
+    # x = 3.1 -> 6.55 cells: col 6, offset 0.05; y = -13.9 -> 3.05 cells: row 3, offset -0.45; outside ignored
+    cells, off = offset_targets(torch.cat([_box(3.1, -13.9), _box(30.0, 0.0)]), GRID, SHAPE)
+    assert cells.tolist() == [36]
+    torch.testing.assert_close(off, torch.tensor([[0.05, -0.45]]), atol=1e-5, rtol=0)
+    pred = torch.zeros(200, 2)
+    pred[36] = torch.tensor([0.05, -0.45])
+    assert float(offset_loss(pred, _box(3.1, -13.9), GRID, SHAPE)) < 1e-5
+    assert math.isclose(float(offset_loss(torch.zeros(200, 2), _box(3.1, -13.9), GRID, SHAPE)), 0.5, rel_tol=1e-4)
+
+
+def test_offset_head_moves_the_query_reference_off_the_cell_centre():
+    q = BEVHeatmapQueries(embed_dims=8, num_classes=1, num_queries=3, offset=True)
+    bev = torch.zeros(1, 200, 8)
+    bev[0, 36, 0] = 9.0
+    with torch.no_grad():
+        q.head[0].weight.zero_(), q.head[0].bias.zero_(), q.head[2].weight.zero_()
+        q.head[0].weight[0, 0] = 1.0
+        q.head[2].weight[0, 0] = 1.0
+        start = q(bev, SHAPE)
+        torch.testing.assert_close(start.reference[0, 0], torch.tensor([0.65, 0.175, 0.5]))  # zero-init head
+        q.offset_head[-1].bias.copy_(torch.tensor([0.25, -0.5]))
+        moved = q(bev, SHAPE)
+    # col 6 + 0.5 + 0.25 = 6.75 of 10 cols; row 3 + 0.5 - 0.5 = 3 of 20 rows
+    torch.testing.assert_close(moved.reference[0, 0], torch.tensor([0.675, 0.15, 0.5]))
+    assert moved.offsets.shape == (200, 2) and moved.query_probabilities().shape == (3, 1)
+
+
+def test_offset_loss_enters_the_clip_loss_and_trains_the_offset_head():
+    cfg = tiny()
+    cfg = replace(cfg, decoder=replace(cfg.decoder, query_init=QueryInit.BEV_HEATMAP, heatmap_offset=True))
+    torch.manual_seed(0)
+    model = LETVIC(cfg)
+    matcher = ClipMatcher(cfg.loss, cfg.num_classes, cfg.encoder)
+    matcher.start_clip()
+    model.step(_frame(), model.initial_state(), matcher)
+    loss = matcher.clip_loss()
+    assert loss.offset > 0
+    parts = float((loss.cls.sum() + loss.box.sum()).detach()) + loss.heatmap + loss.offset
+    assert math.isclose(float(loss.total.detach()), parts, rel_tol=1e-5)
+    loss.total.backward()
+    assert model.heatmap_queries.offset_head[-1].weight.grad.abs().sum() > 0
+
+
+def test_heatmap_score_multiplies_detect_query_scores_only_at_inference():
+    from letvic.models.lifecycle import Lifecycle
+
+    base = tiny()
+    torch.manual_seed(0)
+    plain_cfg = replace(base, decoder=replace(base.decoder, query_init=QueryInit.BEV_HEATMAP))
+    plain = LETVIC(plain_cfg).eval()
+    scored = LETVIC(replace(plain_cfg, decoder=replace(plain_cfg.decoder, heatmap_score=True))).eval()
+    scored.load_state_dict(plain.state_dict())
+    with torch.no_grad():
+        a = plain.step(_frame(), plain.initial_state(), Lifecycle(base.tracking))
+        b = scored.step(_frame(), scored.initial_state(), Lifecycle(base.tracking))
+    assert torch.all(b.scores <= a.scores + 1e-7) and torch.any(b.scores < a.scores - 1e-4)
+    # the classification logits (what the loss sees) are the same
+    torch.testing.assert_close(a.class_logits, b.class_logits)
+
+
+def test_heatmap_options_need_heatmap_queries():
+    import pytest
+
+    from letvic.errors import ConfigError
+
+    base = tiny()
+    with pytest.raises(ConfigError, match="query_init=bev_heatmap"):
+        replace(base, decoder=replace(base.decoder, heatmap_offset=True))

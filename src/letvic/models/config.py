@@ -45,6 +45,20 @@ class QueryInit(enum.Enum):
     BEV_HEATMAP = "bev_heatmap"
 
 
+class CenterRefinement(enum.Enum):
+    """How each decoder layer moves a query's reference centre (x, y) by its box head's centre entries.
+
+    INVERSE_SIGMOID: added in inverse-sigmoid space over the whole BEV range (the release,
+    Deformable DETR); near the range's middle one unit of the head's output is a quarter of the range
+    (25.6 m for a 102.4 m range). CELLS: x, y entries are offsets in BEV cells, added linearly
+    (CenterPoint / TransFusion's sub-cell regression: one unit is one cell). z always refines in
+    inverse-sigmoid space.
+    """
+
+    INVERSE_SIGMOID = "inverse_sigmoid"
+    CELLS = "cells"
+
+
 @dataclass(frozen=True)
 class PillarConfig:
     """Pillarisation and the pillar feature net of one side.
@@ -141,10 +155,21 @@ class BEVEncoderConfig:
 class DecoderConfig:
     """Track-query decoder (self-attention + deformable cross-attention into the BEV + FFN).
 
-    ``query_init`` picks how the ``num_queries`` detect queries are made (:class:`QueryInit`).
+    Attributes:
+        query_init: how the ``num_queries`` detect queries are made (:class:`QueryInit`).
+        refinement: how each layer moves the reference centre (:class:`CenterRefinement`).
+        heatmap_offset: with BEV-heatmap queries, the heatmap also regresses each cell's sub-cell
+            centre offset (in cells, densely supervised at the GT cells) and a query starts at its cell
+            centre + that offset instead of the cell centre.
+        heatmap_score: with BEV-heatmap queries, a detect query's class probabilities are multiplied by
+            its cell's heatmap probabilities (TransFusion's final score; inference and ranking only).
+        num_queries ... memory_bank_len: transformer sizes and the track memory bank.
     """
 
     query_init: QueryInit = QueryInit.LEARNED
+    refinement: CenterRefinement = CenterRefinement.INVERSE_SIGMOID
+    heatmap_offset: bool = False
+    heatmap_score: bool = False
     num_queries: int = 900
     num_layers: int = 6
     num_heads: int = 8
@@ -177,7 +202,14 @@ class TrackingConfig:
 class LossConfig:
     """ClipMatcher loss: focal classification + weighted L1 on the 10-value box code, plus (with
     ``QueryInit.BEV_HEATMAP`` only) ``heatmap_weight`` x the Gaussian focal loss of the BEV centre heatmap,
-    whose Gaussians have a radius of at least ``heatmap_min_radius`` BEV cells."""
+    whose Gaussians have a radius of at least ``heatmap_min_radius`` BEV cells, and (with
+    ``DecoderConfig.heatmap_offset``) ``heatmap_offset_weight`` x the L1 of the sub-cell offsets at the GT
+    cells (in cells).
+
+    ``match_iou_cost`` adds ``match_iou_cost x (-GIoU)`` to the Hungarian cost and ``iou_weight`` a
+    ``iou_weight x (1 - GIoU)`` loss on matched queries (both 0: off, as released); the GIoU is the
+    bird's-eye-view one of the predicted box laid along the GT's heading (:mod:`letvic.models.giou`).
+    """
 
     focal_gamma: float = 2.0
     focal_alpha: float = 0.25
@@ -188,6 +220,9 @@ class LossConfig:
     match_box_cost: float = 0.25
     heatmap_weight: float = 1.0
     heatmap_min_radius: float = 2.0
+    heatmap_offset_weight: float = 1.0
+    match_iou_cost: float = 0.0
+    iou_weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -224,6 +259,9 @@ class ModelConfig:
                 f"trunk.fpn_channels ({self.trunk.fpn_channels}) must equal encoder.embed_dims "
                 f"({self.encoder.embed_dims})"
             )
+        if (self.decoder.heatmap_offset or self.decoder.heatmap_score) and \
+                self.decoder.query_init is not QueryInit.BEV_HEATMAP:
+            raise ConfigError("decoder.heatmap_offset / decoder.heatmap_score need decoder.query_init=bev_heatmap")
 
     @property
     def num_classes(self) -> int:

@@ -13,7 +13,11 @@ Per frame:
    (x ``box_weight``, ``code_weights``), each normalised by the number of GT boxes of the frame
    (averaged over processes with ``torch.distributed`` when it is initialised, min 1).
 4. With BEV-heatmap detect queries (``QueryInit.BEV_HEATMAP``): ``heatmap_weight`` x CenterNet's
-   Gaussian focal loss of the heatmap (:mod:`letvic.models.heatmap`), same normaliser.
+   Gaussian focal loss of the heatmap (:mod:`letvic.models.heatmap`), same normaliser; with its offset
+   regression (``DecoderConfig.heatmap_offset``) also ``heatmap_offset_weight`` x the L1 of the sub-cell
+   offsets at the GT cells.
+5. Optional location terms (``LossConfig.match_iou_cost``, ``iou_weight``; 0 as released): the
+   bird's-eye-view GIoU of :mod:`letvic.models.giou` in the matching cost and as a loss per layer.
 
 Losses are summed over layers and over the frames of a clip. Each frame's loss is returned with the
 assignment (``StepOutput.assignment.loss``); :meth:`ClipMatcher.clip_loss` (or
@@ -31,9 +35,10 @@ import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
-from letvic.models.box_coder import encode
+from letvic.models.box_coder import decode, encode
 from letvic.models.config import BEVEncoderConfig, LossConfig
-from letvic.models.heatmap import gaussian_focal_loss, heatmap_targets
+from letvic.models.giou import aligned_bev_giou, pairwise_bev_giou
+from letvic.models.heatmap import gaussian_focal_loss, heatmap_targets, offset_loss
 from letvic.models.inputs import GroundTruth
 from letvic.models.query_interaction import bev_iou
 from letvic.models.track_state import IdentityAssignment, QueryCandidates
@@ -73,9 +78,11 @@ class FrameLoss:
     """Losses of one frame: (L,) per decoder layer, already weighted and normalised.
 
     Attributes:
-        cls: (L,) focal classification loss x cls_weight. box: (L,) L1 loss x box_weight.
+        cls: (L,) focal classification loss x cls_weight. box: (L,) L1 loss x box_weight, plus the
+            GIoU loss x iou_weight when it is on.
         num_gt: GT boxes of the frame. num_matched: queries with an assigned object.
-        heatmap: () BEV heatmap loss x heatmap_weight (0 without BEV-heatmap queries).
+        heatmap: () BEV heatmap loss x heatmap_weight (None without BEV-heatmap queries).
+        offset: () sub-cell offset loss x heatmap_offset_weight (None without the offset regression).
     """
 
     cls: Tensor
@@ -83,11 +90,15 @@ class FrameLoss:
     num_gt: int
     num_matched: int
     heatmap: Tensor | None = None
+    offset: Tensor | None = None
 
     @property
     def total(self) -> Tensor:
         total = self.cls.sum() + self.box.sum()
-        return total if self.heatmap is None else total + self.heatmap
+        for extra in (self.heatmap, self.offset):
+            if extra is not None:
+                total = total + extra
+        return total
 
 
 @dataclass
@@ -103,6 +114,11 @@ class ClipLoss:
     def heatmap(self) -> float:
         """Summed heatmap loss of the clip (0.0 without BEV-heatmap queries), for logging."""
         return float(sum(float(f.heatmap.detach()) for f in self.frames if f.heatmap is not None))
+
+    @property
+    def offset(self) -> float:
+        """Summed sub-cell offset loss of the clip (0.0 without the offset regression), for logging."""
+        return float(sum(float(f.offset.detach()) for f in self.frames if f.offset is not None))
 
 
 class ClipMatcher:
@@ -168,6 +184,11 @@ class ClipMatcher:
                 cost = (cfg.match_cls_cost * focal_match_cost(logits, gt.labels[free], cfg.focal_gamma,
                                                               cfg.focal_alpha)
                         + cfg.match_box_cost * torch.cdist(pred, tgt, p=1))
+                if cfg.match_iou_cost:
+                    boxes = decode(candidates.box_codes[-1, new_q].float())
+                    if candidates.anchor_xy is not None:
+                        boxes = torch.cat([candidates.anchor_xy[new_q].float(), boxes[:, 2:]], 1)
+                    cost = cost - cfg.match_iou_cost * pairwise_bev_giou(boxes, gt.boxes[free].float())
             rows, cols = linear_sum_assignment(np.nan_to_num(cost.cpu().numpy(), nan=1e6, posinf=1e6))
             target[new_q[torch.as_tensor(rows, dtype=torch.long, device=device)]] = free[
                 torch.as_tensor(cols, dtype=torch.long, device=device)]
@@ -191,17 +212,26 @@ class ClipMatcher:
             w = torch.as_tensor(cfg.code_weights, dtype=codes.dtype, device=codes.device) * valid
             diff = (codes[:, matched] - torch.nan_to_num(tgt)[None]).abs() * w
             box = cfg.box_weight * diff.sum(dim=(1, 2)) / num
+            if cfg.iou_weight:
+                gt_boxes = gt.boxes[target[matched]].float()
+                giou = aligned_bev_giou(decode(codes[:, matched]), gt_boxes[None])  # (L, M)
+                box = box + cfg.iou_weight * (1.0 - giou).sum(-1) / num
         else:
             box = codes.sum(dim=(1, 2)) * 0.0
-        heatmap = None
+        heatmap = offset = None
         if candidates.heatmap_logits is not None:
             if self.encoder is None:
                 raise ValueError("the model's detect queries come from the BEV heatmap: construct ClipMatcher "
                                  "with encoder=model.cfg.encoder")
-            target = heatmap_targets(gt.boxes.float(), gt.labels, self.encoder.grid, self.encoder.bev_shape,
-                                     self.num_classes, cfg.heatmap_min_radius)
+            grid, shape = self.encoder.grid, self.encoder.bev_shape
+            target = heatmap_targets(gt.boxes.float(), gt.labels, grid, shape, self.num_classes,
+                                     cfg.heatmap_min_radius)
             heatmap = cfg.heatmap_weight * gaussian_focal_loss(candidates.heatmap_logits, target) / num
-        return FrameLoss(cls=cls, box=box, num_gt=len(gt), num_matched=int(matched.numel()), heatmap=heatmap)
+            if candidates.heatmap_offsets is not None:
+                offset = cfg.heatmap_offset_weight * offset_loss(candidates.heatmap_offsets, gt.boxes.float(),
+                                                                 grid, shape) / num
+        return FrameLoss(cls=cls, box=box, num_gt=len(gt), num_matched=int(matched.numel()), heatmap=heatmap,
+                         offset=offset)
 
     def assign(self, candidates: QueryCandidates, gt: GroundTruth | None) -> IdentityAssignment:
         """Assign identities for one frame and record its loss (see the module docstring)."""

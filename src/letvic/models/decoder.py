@@ -2,8 +2,9 @@
 with iterative refinement of each query's 3-D reference point after every layer.
 
 Reference points are normalised to [0, 1] over the BEV range (x, y over ``bev_range``, z over its
-height range); refinement adds the box head's centre entries in inverse-sigmoid space and detaches the
-result before the next layer (Deformable-DETR / BEVFormer). The first layer's reference is used as
+height range); refinement adds the box head's centre entries in inverse-sigmoid space (the release,
+Deformable-DETR / BEVFormer) or, with ``CenterRefinement.CELLS``, its x, y entries as offsets in BEV
+cells, and detaches the result before the next layer. The first layer's reference is used as
 given, so the Linear that predicts detect-query references learns through it.
 """
 
@@ -17,7 +18,7 @@ from torch import Tensor, nn
 
 from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.box_coder import CENTER_SLOTS
-from letvic.models.config import DecoderConfig
+from letvic.models.config import CenterRefinement, DecoderConfig
 from letvic.models.heads import DetectionHeads
 from letvic.ops.deform_attn import ms_deform_attn
 
@@ -145,6 +146,7 @@ class TrackDecoder(nn.Module):
     def __init__(self, cfg: DecoderConfig, embed_dims: int, bev_grid: BEVGrid) -> None:
         super().__init__()
         self.grid = bev_grid
+        self.refinement = cfg.refinement
         self.layers = nn.ModuleList(
             DecoderLayer(embed_dims, cfg.num_heads, cfg.ffn_dims, cfg.num_points, cfg.dropout)
             for _ in range(cfg.num_layers)
@@ -170,7 +172,7 @@ class TrackDecoder(nn.Module):
         for lvl, layer in enumerate(self.layers):
             x = layer(x, pos, ref, bev, bev_shape)
             raw = heads.box[lvl](x)
-            new_ref = torch.sigmoid(raw[..., slots] + inverse_sigmoid(ref))
+            new_ref = self.refine(ref, raw[..., slots], bev_shape)
             code = raw.clone()
             code[..., slots] = normalized_to_metric(new_ref, self.grid)
             hidden.append(x)
@@ -179,3 +181,12 @@ class TrackDecoder(nn.Module):
             ref = new_ref.detach()
             refs.append(ref)
         return DecoderOutput(torch.stack(hidden), torch.stack(logits), torch.stack(codes), torch.stack(refs))
+
+    def refine(self, ref: Tensor, delta: Tensor, bev_shape: tuple[int, int]) -> Tensor:
+        """(B, N, 3) normalised reference moved by the box head's (B, N, 3) centre entries (x, y, z)."""
+        if self.refinement is CenterRefinement.INVERSE_SIGMOID:
+            return torch.sigmoid(delta + inverse_sigmoid(ref))
+        h, w = bev_shape
+        xy = (ref[..., :2] + delta[..., :2] / delta.new_tensor([w, h])).clamp(0.0, 1.0)
+        z = torch.sigmoid(delta[..., 2:] + inverse_sigmoid(ref[..., 2:]))
+        return torch.cat([xy, z], -1)

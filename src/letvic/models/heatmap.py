@@ -10,7 +10,10 @@ follows the query initialisation of TransFusion (Bai et al. 2022) / CenterPoint 
    :func:`gaussian_focal_loss`);
 2. the ``Q`` highest local maxima (3 x 3) of the class-max probability become the detect queries:
    reference = the cell centre (normalised x, y; z at mid-height), content = the BEV feature of the
-   cell + an embedding of the cell's best class, position embedding = an MLP of the normalised (x, y).
+   cell + an embedding of the cell's best class, position embedding = an MLP of the normalised (x, y);
+3. optionally (``DecoderConfig.heatmap_offset``) a per-cell regression of the sub-cell centre offset
+   (CenterPoint's "reg" head; in cells, densely supervised at each GT's cell, :func:`offset_targets`):
+   the query's reference is then its cell centre + that offset (detached: the dense L1 teaches it).
 
 Track queries are untouched; the decoder, the matcher and the lifecycle see the same N = T + Q queries.
 """
@@ -37,6 +40,8 @@ class HeatmapQueries:
         reference: (1, Q, 3) normalised references (cell centres, z = 0.5).
         logits: (H * W, K) the heatmap logits (for the loss).
         cells: (Q,) long row-major cell index of each query.
+        offsets: (H * W, 2) predicted sub-cell centre offsets (x, y) in cells, relative to the cell
+            centre, when the head regresses them (else None).
     """
 
     content: Tensor
@@ -44,6 +49,11 @@ class HeatmapQueries:
     reference: Tensor
     logits: Tensor
     cells: Tensor
+    offsets: Tensor | None = None
+
+    def query_probabilities(self) -> Tensor:
+        """(Q, K) heatmap probabilities at each query's cell (no gradient)."""
+        return torch.sigmoid(self.logits[self.cells].detach().float())
 
 
 class BEVHeatmapQueries(nn.Module):
@@ -51,14 +61,22 @@ class BEVHeatmapQueries(nn.Module):
 
     Args:
         embed_dims: C. num_classes: K. num_queries: Q (at most H * W are available).
+        offset: also regress each cell's sub-cell centre offset (a zero-initialised head, so queries
+            start at cell centres).
     """
 
-    def __init__(self, embed_dims: int, num_classes: int, num_queries: int) -> None:
+    def __init__(self, embed_dims: int, num_classes: int, num_queries: int, offset: bool = False) -> None:
         super().__init__()
         self.num_queries = num_queries
         self.head = nn.Sequential(nn.Linear(embed_dims, embed_dims), nn.ReLU(inplace=True),
                                   nn.Linear(embed_dims, num_classes))
         nn.init.constant_(self.head[-1].bias, -math.log((1.0 - PRIOR_PROB) / PRIOR_PROB))
+        self.offset_head = None
+        if offset:
+            self.offset_head = nn.Sequential(nn.Linear(embed_dims, embed_dims), nn.ReLU(inplace=True),
+                                             nn.Linear(embed_dims, 2))
+            nn.init.zeros_(self.offset_head[-1].weight)
+            nn.init.zeros_(self.offset_head[-1].bias)
         self.class_embedding = nn.Embedding(num_classes, embed_dims)
         self.pos_mlp = nn.Sequential(nn.Linear(2, embed_dims), nn.ReLU(inplace=True), nn.Linear(embed_dims, embed_dims))
 
@@ -73,11 +91,17 @@ class BEVHeatmapQueries(nn.Module):
             cells = score.topk(min(self.num_queries, h * w)).indices
             label = logits[cells].argmax(-1)
         row, col = cells // w, cells % w
-        ref_xy = torch.stack([(col.to(bev.dtype) + 0.5) / w, (row.to(bev.dtype) + 0.5) / h], -1)
+        centre = torch.stack([col.to(bev.dtype) + 0.5, row.to(bev.dtype) + 0.5], -1)  # (Q, 2) cells
+        offsets = None
+        if self.offset_head is not None:
+            offsets = self.offset_head(bev[0])  # (H*W, 2)
+            centre = centre + offsets[cells].detach().to(centre.dtype)
+        size = centre.new_tensor([w, h])
+        ref_xy = (centre / size).clamp(0.0, 1.0)
         reference = torch.cat([ref_xy, ref_xy.new_full((ref_xy.shape[0], 1), 0.5)], -1)[None]
         content = (bev[0, cells] + self.class_embedding(label))[None]
         pos = self.pos_mlp(ref_xy)[None]
-        return HeatmapQueries(content, pos, reference, logits, cells)
+        return HeatmapQueries(content, pos, reference, logits, cells, offsets)
 
 
 def heatmap_targets(boxes: Tensor, labels: Tensor, grid: BEVGrid, bev_shape: tuple[int, int], num_classes: int,
@@ -97,9 +121,7 @@ def heatmap_targets(boxes: Tensor, labels: Tensor, grid: BEVGrid, bev_shape: tup
     if boxes.shape[0] == 0:
         return target
     cell_x, cell_y = grid.size_x / w, grid.size_y / h
-    cx = (boxes[:, 0] - grid.x_min) / cell_x
-    cy = (boxes[:, 1] - grid.y_min) / cell_y
-    inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+    cx, cy, inside = _centre_cells(boxes, grid, bev_shape)
     if not bool(inside.any()):
         return target
     cx, cy, labels = cx[inside].floor(), cy[inside].floor(), labels[inside]
@@ -112,6 +134,36 @@ def heatmap_targets(boxes: Tensor, labels: Tensor, grid: BEVGrid, bev_shape: tup
     for k in labels.unique().tolist():
         target[:, k] = g[labels == k].max(0).values
     return target
+
+
+def _centre_cells(boxes: Tensor, grid: BEVGrid, bev_shape: tuple[int, int]) -> tuple[Tensor, Tensor, Tensor]:
+    """GT centres in (fractional) cell units ``cx, cy (G,)`` and the mask of those inside the grid."""
+    h, w = bev_shape
+    cx = (boxes[:, 0] - grid.x_min) / (grid.size_x / w)
+    cy = (boxes[:, 1] - grid.y_min) / (grid.size_y / h)
+    inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+    return cx, cy, inside
+
+
+def offset_targets(boxes: Tensor, grid: BEVGrid, bev_shape: tuple[int, int]) -> tuple[Tensor, Tensor]:
+    """Sub-cell centre offsets of the GT: ``cells (G',)`` row-major index of the cell holding each centre
+    inside the grid and ``offsets (G', 2)`` = centre - cell centre in cells (x, y), each in [-0.5, 0.5).
+
+    Args:
+        boxes: (G, 9) GT box tensor in the BEV's frame (metres). grid, bev_shape: the BEV grid, (H, W).
+    """
+    w = bev_shape[1]
+    cx, cy, inside = _centre_cells(boxes, grid, bev_shape)
+    cx, cy = cx[inside], cy[inside]
+    col, row = cx.floor(), cy.floor()
+    cells = (row * w + col).long()
+    return cells, torch.stack([cx - col - 0.5, cy - row - 0.5], -1)
+
+
+def offset_loss(offsets: Tensor, boxes: Tensor, grid: BEVGrid, bev_shape: tuple[int, int]) -> Tensor:
+    """Summed L1 (cells) of the predicted offsets ``(H * W, 2)`` at the GT cells (the caller normalises)."""
+    cells, target = offset_targets(boxes, grid, bev_shape)
+    return (offsets[cells].float() - target).abs().sum()
 
 
 def gaussian_radius(length: Tensor, width: Tensor, overlap: float) -> Tensor:

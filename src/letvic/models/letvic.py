@@ -27,7 +27,7 @@ from letvic.models.config import ModelConfig, QueryInit
 from letvic.models.decoder import TrackDecoder, normalized_to_metric
 from letvic.models.duplicates import suppress_duplicates
 from letvic.models.heads import DetectionHeads
-from letvic.models.heatmap import BEVHeatmapQueries
+from letvic.models.heatmap import BEVHeatmapQueries, HeatmapQueries
 from letvic.models.inputs import GroundTruth, ModelInputs, prepare_inputs
 from letvic.models.pillars import PillarEncoder
 from letvic.models.query_interaction import QueryInteraction, advance_tracks
@@ -127,7 +127,8 @@ class LETVIC(nn.Module):
             nn.init.xavier_uniform_(self.reference_points.weight)
             nn.init.zeros_(self.reference_points.bias)
         else:
-            self.heatmap_queries = BEVHeatmapQueries(c, cfg.num_classes, cfg.decoder.num_queries)
+            self.heatmap_queries = BEVHeatmapQueries(c, cfg.num_classes, cfg.decoder.num_queries,
+                                                     offset=cfg.decoder.heatmap_offset)
         self.decoder = TrackDecoder(cfg.decoder, c, self.grid)
         self.heads = DetectionHeads(c, cfg.num_classes, cfg.decoder.num_layers)
         self.query_interaction = QueryInteraction(c, cfg.decoder, cfg.tracking)
@@ -183,13 +184,13 @@ class LETVIC(nn.Module):
         T_prev = inputs.T_prev_from_curr if use_prev else None
         return self.encoder(self.side_features(inputs), prev, T_prev)
 
-    def _queries(self, state: TrackState, bev: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    def _queries(self, state: TrackState, bev: Tensor) -> tuple[Tensor, Tensor, Tensor, HeatmapQueries | None]:
         """content, pos (1, N, C) and references (1, N, 3) of [tracks..., detect queries...], and the
-        (H * W, K) heatmap logits when the detect queries come from the BEV heatmap (else None)."""
+        :class:`HeatmapQueries` when the detect queries come from the BEV heatmap (else None)."""
         heatmap = None
         if self.heatmap_queries is not None:
-            init = self.heatmap_queries(bev, self.cfg.encoder.bev_shape)
-            content_d, pos_d, ref_d, heatmap = init.content, init.pos, init.reference, init.logits
+            heatmap = self.heatmap_queries(bev, self.cfg.encoder.bev_shape)
+            content_d, pos_d, ref_d = heatmap.content, heatmap.pos, heatmap.reference
         else:
             c = self.cfg.encoder.embed_dims
             emb = self.query_embedding.weight
@@ -231,12 +232,16 @@ class LETVIC(nn.Module):
         misses = torch.zeros(n, dtype=torch.long, device=self.device)
         misses[:n_track] = state.miss_counts
         probs = torch.sigmoid(logits[-1].detach())
+        if heatmap is not None and self.cfg.decoder.heatmap_score:  # TransFusion: class x heatmap score
+            probs = torch.cat([probs[:n_track], probs[n_track:] * heatmap.query_probabilities()])
         scores, labels = probs.max(-1) if probs.shape[1] else (probs.new_zeros(n), ids.new_zeros(n))
         boxes = decode(codes[-1])
         candidates = QueryCandidates(is_track=is_track, ids=ids, miss_counts=misses, class_logits=logits,
                                      box_codes=codes, scores=scores, labels=labels, boxes=boxes,
                                      next_id=state.next_id,
-                                     heatmap_logits=None if heatmap is None else heatmap.float(),
+                                     heatmap_logits=None if heatmap is None else heatmap.logits.float(),
+                                     heatmap_offsets=None if heatmap is None or heatmap.offsets is None
+                                     else heatmap.offsets.float(),
                                      anchor_xy=None if heatmap is None else
                                      normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2])
 

@@ -133,6 +133,8 @@ class QueryCandidates:
         next_id: the next fresh track id.
         heatmap_logits: (H * W, K) BEV centre-heatmap logits when the detect queries come from it
             (``QueryInit.BEV_HEATMAP``), else None.
+        heatmap_offsets: (H * W, 2) the heatmap's sub-cell centre offsets (cells) when it regresses them
+            (``DecoderConfig.heatmap_offset``), else None.
         anchor_xy: (N, 2) metric (x, y) of each query's initial reference with BEV-heatmap queries
             (else None): the matcher's centre cost then uses it instead of the predicted centre, so the
             query born at an object's cell is the one assigned to it (a stable, anchor-like assignment).
@@ -148,6 +150,7 @@ class QueryCandidates:
     boxes: Tensor
     next_id: int
     heatmap_logits: Tensor | None = None
+    heatmap_offsets: Tensor | None = None
     anchor_xy: Tensor | None = None
 
     def __len__(self) -> int:
