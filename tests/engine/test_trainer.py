@@ -177,3 +177,39 @@ def test_presets_backbone_learning_rate():
     small = TrainConfig.for_preset("small")
     assert small.optim.backbone_lr_mult == 1.0 and small.optim.lr == 1e-3
     assert TrainConfig.for_preset("small", ["optim.backbone_lr_mult=0.1"]).optim.backbone_lr_mult == 0.1
+
+
+def test_init_backbone_from_a_pointpillars_checkpoint(tmp_path):
+    """The pillar nets and trunk of a PointPillars detector of the same preset start a LET-VIC run; a
+    detector without an infrastructure pillar net fills it from its vehicle one; nothing else is touched."""
+    from letvic.engine.trainer import load_backbone
+    from letvic.errors import ConfigError
+
+    det = train(FIXTURE, tmp_path / "pp", TrainConfig.for_pointpillars("tiny", "vehicle", [
+        "num_workers=0", "val_split=", "max_iters=1"]), progress=False)
+    pp, _ = load_weights(det.final_weights)
+    torch.manual_seed(0)
+    model = LETVIC(_cfg().model)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    kept = load_backbone(model, det.final_weights)
+    after = model.state_dict()
+    assert kept == ["trunk.neck.extra.0.bias", "trunk.neck.extra.0.weight"]  # PointPillars has no extra level
+    for k, v in pp.items():
+        if k.startswith(("vehicle_pillars.", "trunk.")):
+            torch.testing.assert_close(after[k], v, msg=k)
+        if k.startswith("vehicle_pillars."):
+            torch.testing.assert_close(after[k.replace("vehicle_", "infrastructure_", 1)], v, msg=k)
+    for k in after:
+        if not k.startswith(("vehicle_pillars.", "infrastructure_pillars.", "trunk.")):
+            torch.testing.assert_close(after[k], before[k], msg=k)
+    # through the trainer
+    run = train(FIXTURE, tmp_path / "l", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0",
+                                               f"init_backbone_from={det.final_weights}"]), progress=False)
+    torch.testing.assert_close(run.model.state_dict()["trunk.backbone.stages.0.0.weight"],
+                               pp["trunk.backbone.stages.0.0.weight"])
+    # a checkpoint of another pillar width is refused with the tensor named
+    wide = train(FIXTURE, tmp_path / "w", TrainConfig.for_pointpillars("tiny", "vehicle", [
+        "num_workers=0", "val_split=", "max_iters=1", "pointpillars.vehicle_pillars.out_channels=8"]),
+        progress=False)
+    with pytest.raises(ConfigError, match=r"trunk\.backbone.* has shape"):
+        load_backbone(LETVIC(_cfg().model), wide.final_weights)

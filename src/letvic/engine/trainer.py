@@ -74,6 +74,9 @@ class TrainConfig:
         budget_probe_steps: steps timed before the horizon is fitted to the budget.
         init_from: start from these weights (a ``.safetensors`` of the same model configuration) instead
             of a random initialisation - a new schedule on top of a finished run ("" : random init).
+        init_backbone_from: initialise only the pillar nets and the trunk from these weights - a
+            PointPillars or LET-VIC checkpoint with the same pillar / trunk configuration (the baseline
+            of the same preset shares them); see :func:`load_backbone` ("": off).
         threads: torch intra-op threads per process (0: torch's default). On a shared CPU, 1 thread
             per process avoids the heavy slow-down of oversubscribed OpenMP threads.
         seed: seeds model init, dropout / query-interaction randomness and the clip draws.
@@ -99,6 +102,7 @@ class TrainConfig:
     time_budget_s: float = 0.0
     budget_probe_steps: int = 30
     init_from: str = ""
+    init_backbone_from: str = ""
     threads: int = 0
     seed: int = 0
     bf16: bool = False
@@ -142,7 +146,7 @@ class ClipForward(nn.Module):
             state = self.model.step(frame, state, self.matcher).state
         loss = self.matcher.clip_loss()
         stats = {"loss_cls": float(loss.cls.sum().detach()), "loss_box": float(loss.box.sum().detach()),
-                 "loss_heatmap": loss.heatmap,
+                 "loss_heatmap": loss.heatmap, "loss_offset": loss.offset,
                  "num_gt": float(sum(f.num_gt for f in loss.frames))}
         return loss.total, stats
 
@@ -160,6 +164,37 @@ def _build(cfg: TrainConfig, device: torch.device) -> tuple[nn.Module, nn.Module
                                             "pointpillars": to_dict(cfg.pointpillars)}
     model = LETVIC(cfg.model, bf16=cfg.bf16).to(device)
     return model, ClipForward(model), {"model": to_dict(cfg.model)}
+
+
+#: the modules :func:`load_backbone` initialises (LET-VIC and PointPillars name them alike)
+BACKBONE_MODULES = ("vehicle_pillars", "infrastructure_pillars", "trunk")
+
+
+def load_backbone(model: nn.Module, path: str | Path) -> list[str]:
+    """Copy the pillar nets and the trunk of the checkpoint ``path`` into ``model``; returns the names
+    of the model's backbone tensors that kept their initialisation (e.g. an FPN level the source lacks).
+
+    A source without an infrastructure pillar net (PointPillars ``vehicle`` / ``early``) fills the
+    model's from its vehicle one. Raises ConfigError when a tensor's shape differs or nothing matches.
+    """
+    tensors, _ = load_weights(path)
+    own = {k: v for k, v in model.state_dict().items() if k.split(".")[0] in BACKBONE_MODULES}
+    source = {k: v for k, v in tensors.items() if k.split(".")[0] in BACKBONE_MODULES}
+    if not any(k.startswith("infrastructure_pillars.") for k in source):
+        source |= {"infrastructure_pillars." + k[len("vehicle_pillars."):]: v for k, v in source.items()
+                   if k.startswith("vehicle_pillars.")}
+    loaded = {}
+    for name, value in source.items():
+        if name not in own:
+            continue
+        if own[name].shape != value.shape:
+            raise ConfigError(f"init_backbone_from {path}: {name} has shape {tuple(value.shape)}, the model's "
+                              f"{tuple(own[name].shape)} (pillar / trunk configurations differ)")
+        loaded[name] = value
+    if not loaded:
+        raise ConfigError(f"init_backbone_from {path}: no pillar-net or trunk tensor of this model in it")
+    model.load_state_dict(loaded, strict=False)
+    return sorted(set(own) - set(loaded))
 
 
 def _rng_state() -> dict:
@@ -229,7 +264,11 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     trk = evaluate_tracking(gt, results_from_predictions(run.tracking, "tracking"))
     model.train()
     summary = summary_json(det, trk)
-    return {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
+    out = {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
+    car = det.per_class.get("car")
+    if car is not None:  # the localisation figures docs/training.md follows
+        out |= {"car_AP": car.ap, "car_AP_0.5": car.ap_by_threshold.get(0.5), "car_ATE": summary["per_class"]["car"]["ATE"]}
+    return out
 
 
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
@@ -260,6 +299,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
         earlier = earlier_stages(init_metadata)
+    if cfg.init_backbone_from and not resume and not cfg.init_from:
+        kept = load_backbone(model, cfg.init_backbone_from)
+        if info.is_main and kept:
+            print(f"init_backbone_from {cfg.init_backbone_from}: kept the initialisation of {', '.join(kept)}")
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
