@@ -213,3 +213,24 @@ def test_init_backbone_from_a_pointpillars_checkpoint(tmp_path):
         progress=False)
     with pytest.raises(ConfigError, match=r"trunk\.backbone.* has shape"):
         load_backbone(LETVIC(_cfg().model), wide.final_weights)
+
+
+def test_freeze_backbone_keeps_pillars_and_second_fixed_and_trains_the_rest(tmp_path):
+    from letvic.engine.trainer import frozen_modules
+
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    run = train(FIXTURE, tmp_path / "f", _cfg(["max_iters=2", f"init_from={first.final_weights}",
+                                               "freeze_backbone=true", "val_split=val"]), progress=False)
+    start, end = load_weights(first.final_weights)[0], run.model.state_dict()
+    frozen = ("vehicle_pillars.", "infrastructure_pillars.", "trunk.backbone.")
+    for k in start:  # batch-norm statistics included: the frozen modules ran in eval mode
+        if k.startswith(frozen):
+            torch.testing.assert_close(end[k], start[k], msg=k)
+    assert not torch.equal(end["trunk.neck.lateral.0.weight"], start["trunk.neck.lateral.0.weight"])
+    # after the final validation the frozen modules are still in eval mode, the rest trains
+    assert all(not m.training for m in frozen_modules(run.model)) and run.model.decoder.training
+    from letvic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="LET-VIC"):
+        train(FIXTURE, tmp_path / "p", TrainConfig.for_pointpillars("tiny", "vehicle", [
+            "num_workers=0", "val_split=", "max_iters=1", "freeze_backbone=true"]), progress=False)

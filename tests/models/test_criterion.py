@@ -152,3 +152,32 @@ def test_iou_cost_and_loss_are_off_by_default_and_favour_overlap():
     c = _cands([[10.45, 0.5, 0], [11.0, 0, 0]], [False, False], [-1, -1])
     assert ClipMatcher(LossConfig(), K).match(c, gt).tolist() == [0, -1]
     assert ClipMatcher(replace(LossConfig(), match_iou_cost=1.0), K).match(c, gt).tolist() == [-1, 0]
+
+
+def test_intermediate_tracked_positives_give_tracked_objects_to_detect_queries_before_the_last_layer():
+    from dataclasses import replace
+
+    m = ClipMatcher(replace(LossConfig(), intermediate_tracked_positives=True), K)
+    ida = m.identity_of("a")
+    gt = _gt([[10, 0, 0], [-10, 5, 0]], ["a", "b"])
+    # query 0: the track of "a"; query 1: a detect query on a; query 2: a detect query on b; 3 layers
+    c = _cands([[10, 0, 0], [10.2, 0, 0], [-10, 5, 0]], [True, False, False], [ida, -1, -1],
+               logit_true=[0, 1, 2], layers=3)
+    target = m.match(c, gt)
+    assert target.tolist() == [0, -1, 1]  # exclusive: "a" belongs to its track
+    inter = m.intermediate_targets(c, gt, target)
+    assert inter.tolist() == [0, 0, 1]  # before the last layer the detect query on "a" is a positive too
+    loss = m.frame_loss(c, gt, target, inter)
+    plain = ClipMatcher(LossConfig(), K).frame_loss(c, gt, target)
+    # the scores of query 1 are high (logit 4): a positive costs far less than a negative in layers 0, 1 ...
+    assert torch.all(loss.cls[:2] < plain.cls[:2] - 0.1)
+    # ... while the last layer is unchanged
+    torch.testing.assert_close(loss.cls[2], plain.cls[2])
+    torch.testing.assert_close(loss.box[2], plain.box[2])
+    # through assign: on by the flag, off by default
+    on = m.assign(c, gt).loss.cls
+    m.start_clip()
+    off = ClipMatcher(LossConfig(), K)
+    off.identity_of("a")
+    torch.testing.assert_close(on, loss.cls)
+    assert not torch.allclose(off.assign(c, gt).loss.cls, on)

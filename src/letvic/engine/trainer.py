@@ -77,6 +77,10 @@ class TrainConfig:
         init_backbone_from: initialise only the pillar nets and the trunk from these weights - a
             PointPillars or LET-VIC checkpoint with the same pillar / trunk configuration (the baseline
             of the same preset shares them); see :func:`load_backbone` ("": off).
+        freeze_backbone: keep the pillar nets and the SECOND backbone (``trunk.backbone``) fixed - no
+            gradients, BatchNorm statistics frozen - so a step back-propagates through the FPN neck
+            and what follows only (JDT3D's single-frame stage on a trained detector; with
+            ``init_backbone_from``). LET-VIC only.
         threads: torch intra-op threads per process (0: torch's default). On a shared CPU, 1 thread
             per process avoids the heavy slow-down of oversubscribed OpenMP threads.
         seed: seeds model init, dropout / query-interaction randomness and the clip draws.
@@ -103,6 +107,7 @@ class TrainConfig:
     budget_probe_steps: int = 30
     init_from: str = ""
     init_backbone_from: str = ""
+    freeze_backbone: bool = False
     threads: int = 0
     seed: int = 0
     bf16: bool = False
@@ -197,6 +202,22 @@ def load_backbone(model: nn.Module, path: str | Path) -> list[str]:
     return sorted(set(own) - set(loaded))
 
 
+def frozen_modules(model: nn.Module) -> list[nn.Module]:
+    """The modules ``freeze_backbone`` keeps fixed: the pillar nets and the trunk's SECOND backbone."""
+    mods = [getattr(model, "vehicle_pillars", None), getattr(model, "infrastructure_pillars", None)]
+    trunk = getattr(model, "trunk", None)
+    return [m for m in mods + [getattr(trunk, "backbone", None)] if m is not None]
+
+
+def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
+    """``model.train()``, with the ``freeze_backbone`` modules in eval mode and without gradients."""
+    model.train()
+    if cfg.freeze_backbone:
+        for module in frozen_modules(model):
+            module.eval()
+            module.requires_grad_(False)
+
+
 def _rng_state() -> dict:
     state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist()}
     if torch.cuda.is_available():
@@ -262,7 +283,7 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     gt = ground_truth_from_spd(data, cfg.val_split)
     det = evaluate_detection(gt, results_from_predictions(run.detection, "detection"))
     trk = evaluate_tracking(gt, results_from_predictions(run.tracking, "tracking"))
-    model.train()
+    set_train_mode(model, cfg)
     summary = summary_json(det, trk)
     out = {k: summary[k] for k in ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS")} | {"ms_per_frame": run.ms_per_frame}
     car = det.per_class.get("car")
@@ -290,6 +311,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
+    if cfg.freeze_backbone and cfg.architecture is not Architecture.LETVIC:
+        raise ConfigError("freeze_backbone applies to LET-VIC / LET-V training only")
     model, forward, description = _build(cfg, info.device)
     earlier: dict = {}
     if cfg.init_from and not resume:
@@ -303,6 +326,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         kept = load_backbone(model, cfg.init_backbone_from)
         if info.is_main and kept:
             print(f"init_backbone_from {cfg.init_backbone_from}: kept the initialisation of {', '.join(kept)}")
+    set_train_mode(model, cfg)  # before DDP and the optimiser see which parameters train
     wrapped: nn.Module = forward
     if info.distributed:
         wrapped = nn.parallel.DistributedDataParallel(
@@ -359,7 +383,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     start_time, done_this_call, val_metrics = time.perf_counter(), 0, None
     bar = tqdm(total=total, initial=step, desc="train", unit="clip", disable=not (progress and info.is_main),
                dynamic_ncols=True)
-    model.train()
+    set_train_mode(model, cfg)
     stopped, saved_step = False, -1
     while step < total and not stopped:
         sampler.set_epoch(epoch)

@@ -209,6 +209,9 @@ class LossConfig:
     ``match_iou_cost`` adds ``match_iou_cost x (-GIoU)`` to the Hungarian cost and ``iou_weight`` a
     ``iou_weight x (1 - GIoU)`` loss on matched queries (both 0: off, as released); the GIoU is the
     bird's-eye-view one of the predicted box laid along the GT's heading (:mod:`letvic.models.giou`).
+
+    ``intermediate_tracked_positives``: in the decoder layers before the last, objects held by track
+    queries are also targets of detect queries (CO-MOT; :mod:`letvic.models.criterion`; off as released).
     """
 
     focal_gamma: float = 2.0
@@ -223,6 +226,7 @@ class LossConfig:
     heatmap_offset_weight: float = 1.0
     match_iou_cost: float = 0.0
     iou_weight: float = 0.0
+    intermediate_tracked_positives: bool = False
 
 
 @dataclass(frozen=True)

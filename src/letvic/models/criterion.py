@@ -16,7 +16,11 @@ Per frame:
    Gaussian focal loss of the heatmap (:mod:`letvic.models.heatmap`), same normaliser; with its offset
    regression (``DecoderConfig.heatmap_offset``) also ``heatmap_offset_weight`` x the L1 of the sub-cell
    offsets at the GT cells.
-5. Optional location terms (``LossConfig.match_iou_cost``, ``iou_weight``; 0 as released): the
+5. With ``LossConfig.intermediate_tracked_positives`` (CO-MOT's coopetition), the decoder layers
+   before the last also give each tracked object to a detect query (Hungarian among the detect queries
+   the exclusive assignment left as background), so detect queries learn from every object; the last
+   layer's exclusive assignment alone decides identities and keeps duplicates down.
+6. Optional location terms (``LossConfig.match_iou_cost``, ``iou_weight``; 0 as released): the
    bird's-eye-view GIoU of :mod:`letvic.models.giou` in the matching cost and as a loss per layer.
 
 Losses are summed over layers and over the frames of a clip. Each frame's loss is returned with the
@@ -171,62 +175,87 @@ class ClipMatcher:
                 target[q] = g
                 held.add(g)
         free_gt = [g for g in range(len(gt)) if g not in held]
-        new_q = (~candidates.is_track).nonzero().flatten()
-        if free_gt and new_q.numel() > 0:
-            cfg = self.cfg
-            free = torch.as_tensor(free_gt, dtype=torch.long, device=device)
-            with torch.no_grad():
-                logits = candidates.class_logits[-1, new_q].float()
-                pred = candidates.box_codes[-1, new_q, :MATCH_CODE_ENTRIES].float()
-                if candidates.anchor_xy is not None:  # BEV-heatmap queries: centre cost from the birth cell
-                    pred = torch.cat([candidates.anchor_xy[new_q].float(), pred[:, 2:]], 1)
-                tgt = encode(gt.boxes[free])[:, :MATCH_CODE_ENTRIES]
-                cost = (cfg.match_cls_cost * focal_match_cost(logits, gt.labels[free], cfg.focal_gamma,
-                                                              cfg.focal_alpha)
-                        + cfg.match_box_cost * torch.cdist(pred, tgt, p=1))
-                if cfg.match_iou_cost:
-                    boxes = decode(candidates.box_codes[-1, new_q].float())
-                    if candidates.anchor_xy is not None:
-                        boxes = torch.cat([candidates.anchor_xy[new_q].float(), boxes[:, 2:]], 1)
-                    cost = cost - cfg.match_iou_cost * pairwise_bev_giou(boxes, gt.boxes[free].float())
-            rows, cols = linear_sum_assignment(np.nan_to_num(cost.cpu().numpy(), nan=1e6, posinf=1e6))
-            target[new_q[torch.as_tensor(rows, dtype=torch.long, device=device)]] = free[
-                torch.as_tensor(cols, dtype=torch.long, device=device)]
+        self._hungarian(candidates, gt, (~candidates.is_track).nonzero().flatten(), free_gt, target)
         return target
 
-    def frame_loss(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> FrameLoss:
-        """Focal + L1 losses of every decoder layer for a given assignment ``target`` (N,)."""
+    def intermediate_targets(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> Tensor:
+        """(N,) targets of the decoder layers before the last with ``LossConfig.intermediate_tracked_positives``:
+        ``target``, plus the GT objects that track queries hold Hungarian-matched to the detect queries
+        ``target`` leaves as background (CO-MOT's coopetition: tracked objects are positives for detect
+        queries too, except in the last layer, whose exclusive assignment decides identities)."""
+        out = target.clone()
+        held = sorted(set(target[candidates.is_track & (target >= 0)].tolist()))
+        free_q = ((~candidates.is_track) & (target < 0)).nonzero().flatten()
+        self._hungarian(candidates, gt, free_q, held, out)
+        return out
+
+    def _hungarian(self, candidates: QueryCandidates, gt: GroundTruth, queries: Tensor, gt_index: list[int],
+                   target: Tensor) -> None:
+        """Match ``queries`` (indices) to the GT objects ``gt_index`` on the last layer (in place into
+        ``target``), cost ``match_cls_cost x focal + match_box_cost x L1 (- match_iou_cost x GIoU)``."""
+        if not gt_index or queries.numel() == 0:
+            return
+        cfg = self.cfg
+        device = target.device
+        free = torch.as_tensor(gt_index, dtype=torch.long, device=device)
+        with torch.no_grad():
+            logits = candidates.class_logits[-1, queries].float()
+            pred = candidates.box_codes[-1, queries, :MATCH_CODE_ENTRIES].float()
+            if candidates.anchor_xy is not None:  # BEV-heatmap queries: centre cost from the birth cell
+                pred = torch.cat([candidates.anchor_xy[queries].float(), pred[:, 2:]], 1)
+            tgt = encode(gt.boxes[free])[:, :MATCH_CODE_ENTRIES]
+            cost = (cfg.match_cls_cost * focal_match_cost(logits, gt.labels[free], cfg.focal_gamma, cfg.focal_alpha)
+                    + cfg.match_box_cost * torch.cdist(pred, tgt, p=1))
+            if cfg.match_iou_cost:
+                boxes = decode(candidates.box_codes[-1, queries].float())
+                if candidates.anchor_xy is not None:
+                    boxes = torch.cat([candidates.anchor_xy[queries].float(), boxes[:, 2:]], 1)
+                cost = cost - cfg.match_iou_cost * pairwise_bev_giou(boxes, gt.boxes[free].float())
+        rows, cols = linear_sum_assignment(np.nan_to_num(cost.cpu().numpy(), nan=1e6, posinf=1e6))
+        target[queries[torch.as_tensor(rows, dtype=torch.long, device=device)]] = free[
+            torch.as_tensor(cols, dtype=torch.long, device=device)]
+
+    def frame_loss(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor,
+                   intermediate: Tensor | None = None) -> FrameLoss:
+        """Focal + L1 (+ GIoU) losses of every decoder layer for the assignment ``target`` (N,); the layers
+        before the last use ``intermediate`` (N,) instead when it is given."""
         cfg = self.cfg
         logits = candidates.class_logits.float()  # (L, N, K)
         codes = candidates.box_codes.float()  # (L, N, 10)
         num = normalizer(len(gt), logits.device)
-        onehot = torch.zeros_like(logits[0])
-        matched = (target >= 0).nonzero().flatten()
-        if matched.numel():
-            onehot[matched, gt.labels[target[matched]]] = 1.0
-        cls = torch.stack([sigmoid_focal_loss(lg, onehot, cfg.focal_gamma, cfg.focal_alpha).sum() for lg in logits])
-        cls = cfg.cls_weight * cls / num
-        if matched.numel():
-            tgt = encode(gt.boxes[target[matched]])
-            valid = torch.isfinite(tgt)
-            w = torch.as_tensor(cfg.code_weights, dtype=codes.dtype, device=codes.device) * valid
-            diff = (codes[:, matched] - torch.nan_to_num(tgt)[None]).abs() * w
-            box = cfg.box_weight * diff.sum(dim=(1, 2)) / num
+        n_layers = logits.shape[0]
+        targets = [target if intermediate is None or lvl == n_layers - 1 else intermediate for lvl in range(n_layers)]
+        code_w = torch.as_tensor(cfg.code_weights, dtype=codes.dtype, device=codes.device)
+        cls, box = [], []
+        for lvl, t in enumerate(targets):
+            onehot = torch.zeros_like(logits[lvl])
+            matched = (t >= 0).nonzero().flatten()
+            if matched.numel():
+                onehot[matched, gt.labels[t[matched]]] = 1.0
+            cls.append(sigmoid_focal_loss(logits[lvl], onehot, cfg.focal_gamma, cfg.focal_alpha).sum())
+            if not matched.numel():
+                box.append(codes[lvl].sum() * 0.0)
+                continue
+            gt_boxes = gt.boxes[t[matched]]
+            tgt = encode(gt_boxes)
+            diff = (codes[lvl, matched] - torch.nan_to_num(tgt)).abs() * (code_w * torch.isfinite(tgt))
+            layer_box = cfg.box_weight * diff.sum()
             if cfg.iou_weight:
-                gt_boxes = gt.boxes[target[matched]].float()
-                giou = aligned_bev_giou(decode(codes[:, matched]), gt_boxes[None])  # (L, M)
-                box = box + cfg.iou_weight * (1.0 - giou).sum(-1) / num
-        else:
-            box = codes.sum(dim=(1, 2)) * 0.0
+                giou = aligned_bev_giou(decode(codes[lvl, matched]), gt_boxes.float())
+                layer_box = layer_box + cfg.iou_weight * (1.0 - giou).sum()
+            box.append(layer_box)
+        cls = cfg.cls_weight * torch.stack(cls) / num
+        box = torch.stack(box) / num
+        matched = (target >= 0).nonzero().flatten()
         heatmap = offset = None
         if candidates.heatmap_logits is not None:
             if self.encoder is None:
                 raise ValueError("the model's detect queries come from the BEV heatmap: construct ClipMatcher "
                                  "with encoder=model.cfg.encoder")
             grid, shape = self.encoder.grid, self.encoder.bev_shape
-            target = heatmap_targets(gt.boxes.float(), gt.labels, grid, shape, self.num_classes,
-                                     cfg.heatmap_min_radius)
-            heatmap = cfg.heatmap_weight * gaussian_focal_loss(candidates.heatmap_logits, target) / num
+            centres = heatmap_targets(gt.boxes.float(), gt.labels, grid, shape, self.num_classes,
+                                      cfg.heatmap_min_radius)
+            heatmap = cfg.heatmap_weight * gaussian_focal_loss(candidates.heatmap_logits, centres) / num
             if candidates.heatmap_offsets is not None:
                 offset = cfg.heatmap_offset_weight * offset_loss(candidates.heatmap_offsets, gt.boxes.float(),
                                                                  grid, shape) / num
@@ -239,7 +268,10 @@ class ClipMatcher:
             raise ValueError("ClipMatcher needs the frame's ground truth (prepare inputs with with_gt=True)")
         gt_ids = [self.identity_of(t) for t in gt.track_ids]
         target = self.match(candidates, gt, gt_ids)
-        loss = self.frame_loss(candidates, gt, target)
+        intermediate = None
+        if self.cfg.intermediate_tracked_positives and bool(candidates.is_track.any()):
+            intermediate = self.intermediate_targets(candidates, gt, target)
+        loss = self.frame_loss(candidates, gt, target, intermediate)
         self.frames.append(loss)
         matched = target >= 0
         ids = torch.full_like(target, -1)
