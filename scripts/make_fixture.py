@@ -17,6 +17,10 @@ A hand-made intersection scene, deterministic (fixed seed) and small (< 1 MB):
   ~1.2 m; the cooperative ``system_error_offset`` corrects 85 % of it, so that ``letvic inspect``
   reports a median box distance of ~1.2 m without the offset and ~0.2 m with it.
 
+Every float goes through the fixed precision of :mod:`letvic.data.precision` (the points here, the
+rest in :class:`SPDWriter`), so the output is the same on any CPU up to one rounding step in rare
+values; ``tests/data/test_fixture.py`` compares it with the committed copy accordingly.
+
 Usage: ``python scripts/make_fixture.py [--out tests/fixtures/spd_mini]``
 """
 
@@ -29,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from letvic.data.precision import fixed_points
 from letvic.data.spd_writer import SPDWriter
 from letvic.data.structures import AgentFrame, AgentRole, CooperativePair, DatasetSplit, ObjectLabels, SequenceRecord
 from letvic.geometry.boxes import Boxes3D
@@ -128,7 +133,7 @@ def _sweep(rng: np.random.Generator, T_world_from_lidar: np.ndarray, visible: Bo
     xyz = transform_points(invert(T_world_from_lidar), world)
     intensity = np.concatenate([rng.integers(0, 40, GROUND_POINTS),
                                 rng.integers(60, 255, len(world) - GROUND_POINTS)])
-    return np.concatenate([xyz, intensity[:, None]], axis=1).astype(np.float32)
+    return fixed_points(np.concatenate([xyz, intensity[:, None]], axis=1))  # the float32 cast, on the 1e-5 m grid
 
 
 def _world_boxes(spec: SequenceSpec, t: float) -> Boxes3D:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from letvic.data.pcd import PCD_ENCODINGS, read_pcd, read_pcd_with_count, write_pcd
+from letvic.data.precision import fixed_points
 from letvic.errors import DataFormatError
 
 
@@ -24,7 +25,12 @@ def test_round_trip_each_encoding(tmp_path, encoding):
     assert f"DATA {encoding}".encode() in path.read_bytes()[:400]
     got = read_pcd(path)
     assert got.dtype == np.float32 and got.shape == (200, 4)
-    np.testing.assert_allclose(got, pts, rtol=1e-6, atol=1e-4 if encoding == "ascii" else 0)
+    written = fixed_points(pts)  # the points on the 1e-5 grid of letvic.data.precision
+    np.testing.assert_allclose(written, pts, rtol=0, atol=5e-6 + 8e-6)  # half a grid step + half a float32 step
+    if encoding == "ascii":
+        np.testing.assert_allclose(got, written, rtol=1e-6, atol=1e-4)
+    else:
+        np.testing.assert_array_equal(got, written)
 
 
 def test_compressible_binary_compressed_is_smaller(tmp_path):

@@ -86,7 +86,14 @@ def test_write_read_round_trip(tmp_path, kind):
     raw = json.loads((tmp_path / "rt.json").read_text())
     body = raw["transform"] if kind is CalibKind.LIDAR_TO_NOVATEL else raw
     assert body["translation"] == [[1.5], [-2.0], [0.25]]  # SPD's nested layout
-    np.testing.assert_allclose(read_calibration(tmp_path / "rt.json", kind), T, atol=1e-12)
+    _assert_written_as(read_calibration(tmp_path / "rt.json", kind), T)
+
+
+def _assert_written_as(back, T):
+    """``back`` is ``T`` at the written precision: rotation entries to 1e-10, translations to 1e-6 m."""
+    np.testing.assert_allclose(back[:3, :3], T[:3, :3], rtol=0, atol=0.5e-10 + 1e-15)
+    np.testing.assert_allclose(back[:3, 3], T[:3, 3], rtol=0, atol=0.5e-6 + 4 * np.spacing(np.abs(T[:3, 3]).max()))
+    assert is_rigid(back, atol=1e-9)
 
 
 from hypothesis import given, settings  # noqa: E402
@@ -111,4 +118,4 @@ def test_round_trip_property(tmp_path_factory, yaw, tilt, t, kind, flat):
         body = raw["transform"] if kind.wrapped else raw
         body["translation"] = [v[0] for v in body["translation"]]
         path.write_text(json.dumps(raw))
-    np.testing.assert_allclose(read_calibration(path, kind), T, atol=1e-9)
+    _assert_written_as(read_calibration(path, kind), T)

@@ -11,6 +11,7 @@ import pytest
 from letvic.data.classes import ClassMapping
 from letvic.data.latency import LatencyConvention
 from letvic.data.pcd import write_pcd
+from letvic.data.precision import fixed_points
 from letvic.data.spd_reader import SPDDataset
 from letvic.data.spd_writer import SPDWriter
 from letvic.data.structures import DatasetSplit
@@ -49,20 +50,22 @@ def test_round_trip(tmp_path, two_sequences):
         f = ds[i]
         assert f.vehicle.frame_id == vf.frame_id and f.vehicle.sequence_id == "0001"
         assert f.infrastructure.frame_id == inf.frame_id and f.infrastructure.sequence_id == "0101"
-        np.testing.assert_array_equal(f.vehicle.points, vf.points)
-        np.testing.assert_array_equal(f.infrastructure.points, inf.points)
+        np.testing.assert_array_equal(f.vehicle.points, fixed_points(vf.points))  # as written: 1e-5 m grid
+        np.testing.assert_array_equal(f.infrastructure.points, fixed_points(inf.points))
         assert f.vehicle.timestamp == pytest.approx(vf.timestamp, abs=1e-6)
         assert f.infrastructure.timestamp == pytest.approx(inf.timestamp, abs=1e-6)
         assert f.latency_s == pytest.approx(0.03, abs=1e-5)
-        np.testing.assert_allclose(f.vehicle.T_world_from_ego, vf.T_world_from_ego, atol=1e-12)
-        np.testing.assert_allclose(f.vehicle.T_ego_from_lidar, vf.T_ego_from_lidar, atol=1e-12)
-        np.testing.assert_allclose(f.infrastructure.T_world_from_lidar, inf.T_world_from_lidar, atol=1e-12)
+        # written to 1e-6 m (translations) and 1e-10 (rotation entries)
+        np.testing.assert_allclose(f.vehicle.T_world_from_ego, vf.T_world_from_ego, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(f.vehicle.T_ego_from_lidar, vf.T_ego_from_lidar, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(f.infrastructure.T_world_from_lidar, inf.T_world_from_lidar, rtol=0, atol=1e-6)
         assert f.vehicle.intersection_loc == "yizhuang06"
         for got, want in ((f.vehicle.labels, vf.labels), (f.infrastructure.labels, inf.labels), (f.gt, pair.labels)):
             assert got.boxes.frame == want.boxes.frame
-            np.testing.assert_allclose(got.boxes.center, want.boxes.center, atol=1e-9)
-            np.testing.assert_allclose(got.boxes.size, want.boxes.size)
-            np.testing.assert_allclose(got.boxes.yaw, want.boxes.yaw, atol=1e-12)
+            # labels are written to 1e-6 m and 1e-9 rad (letvic.data.precision)
+            np.testing.assert_allclose(got.boxes.center, want.boxes.center, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(got.boxes.size, want.boxes.size, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(got.boxes.yaw, want.boxes.yaw, rtol=0, atol=1e-9)
             assert list(got.track_id) == list(want.track_id) and list(got.token) == list(want.token)
             assert list(got.spd_type) == ["Car", "Pedestrian", "Cyclist"]
             assert list(got.class_name) == ["car", "pedestrian", "bicycle"]
@@ -74,7 +77,8 @@ def test_round_trip(tmp_path, two_sequences):
         T = f.T_veh_from_inf.copy()
         T[:2, 3] -= (-0.7, -0.14)
         moved = f.infrastructure.labels.transform(T, "vehicle_lidar")
-        np.testing.assert_allclose(moved.boxes.center, f.gt.boxes.center, atol=1e-9)
+        # two labels and three poses, each written to 1e-6 m: a few micrometres apart at most
+        np.testing.assert_allclose(moved.boxes.center, f.gt.boxes.center, rtol=0, atol=5e-6)
     assert ds.stats.missing_infrastructure_frames == 0
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from letvic.data.pcd import read_pcd
+from letvic.data.precision import fixed_points
 from letvic.data.spd_calib import CalibKind, read_calibration
 from letvic.data.spd_writer import SPDWriter, timestamp_to_spd
 from letvic.data.structures import DatasetSplit
@@ -72,15 +73,17 @@ def test_raw_round_trip(tmp_path, scene):
     w.add_sequence(rec)
     w.finish(DatasetSplit(val=["0001"]))
     v = rec.vehicle_frames[1]
-    np.testing.assert_array_equal(read_pcd(tmp_path / "vehicle-side/velodyne/000001.pcd"), v.points)
+    # written at the fixed precision of letvic.data.precision: points on a 1e-5 m grid, translations to
+    # 1e-6 m, rotation entries to 1e-10, box centres to 1e-6 m
+    np.testing.assert_array_equal(read_pcd(tmp_path / "vehicle-side/velodyne/000001.pcd"), fixed_points(v.points))
     np.testing.assert_allclose(read_calibration(tmp_path / "vehicle-side/calib/lidar_to_novatel/000001.json",
-                                                CalibKind.LIDAR_TO_NOVATEL), v.T_ego_from_lidar, atol=1e-12)
+                                                CalibKind.LIDAR_TO_NOVATEL), v.T_ego_from_lidar, rtol=0, atol=1e-6)
     np.testing.assert_allclose(read_calibration(tmp_path / "vehicle-side/calib/novatel_to_world/000001.json",
-                                                CalibKind.NOVATEL_TO_WORLD), v.T_world_from_ego, atol=1e-12)
+                                                CalibKind.NOVATEL_TO_WORLD), v.T_world_from_ego, rtol=0, atol=1e-6)
     label = _load(tmp_path / "vehicle-side/label/lidar/000001.json")
     assert len(label) == 3 and label[0]["type"] == "Car" and label[0]["track_id"] == "000001"
     assert label[0]["3d_dimensions"] == {"h": 1.6, "w": 1.9, "l": 4.5}
-    np.testing.assert_allclose([label[0]["3d_location"][k] for k in "xyz"], v.labels.boxes.center[0])
+    np.testing.assert_allclose([label[0]["3d_location"][k] for k in "xyz"], v.labels.boxes.center[0], rtol=0, atol=1e-6)
     coop = _load(tmp_path / "cooperative/label/000001.json")
     assert coop[1]["from_side"] == "veh_inf" and coop[1]["veh_track_id"] == "000002"
     assert coop[1]["inf_track_id"] == "000502" and coop[1]["inf_token"] == "inf-1-1"
@@ -96,7 +99,7 @@ def test_world_labels_are_moved_into_the_lidar_frame(tmp_path, scene):
         w.add_sequence(rec)
     label = _load(tmp_path / "vehicle-side/label/lidar/000000.json")
     expected = scene.build().vehicle_frames[0].labels.boxes.center[2]
-    np.testing.assert_allclose([label[2]["3d_location"][k] for k in "xyz"], expected, atol=1e-9)
+    np.testing.assert_allclose([label[2]["3d_location"][k] for k in "xyz"], expected, rtol=0, atol=1e-6)
 
 
 def test_context_manager_does_not_finish_on_error(tmp_path, scene):

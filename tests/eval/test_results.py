@@ -37,13 +37,15 @@ def test_round_trip_tracking(scenes, tmp_path):
     for token, s in results.samples.items():
         b = back.samples[token]
         assert b.boxes.frame == "world"
-        np.testing.assert_allclose(b.boxes.center, s.boxes.center, atol=1e-9)
-        np.testing.assert_allclose(b.boxes.size, s.boxes.size, atol=1e-12)
-        np.testing.assert_allclose(np.cos(b.boxes.yaw - s.boxes.yaw), 1.0, atol=1e-12)
-        np.testing.assert_allclose(b.boxes.velocity, s.boxes.velocity, atol=1e-12)
+        # written at the fixed precision of letvic.data.precision: metres and m/s to 1e-6, quaternion
+        # components to 1e-10 (yaw within ~1e-10 rad), scores to 1e-9
+        np.testing.assert_allclose(b.boxes.center, s.boxes.center, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(b.boxes.size, s.boxes.size, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(np.sin(b.boxes.yaw - s.boxes.yaw), 0.0, atol=1e-9)
+        np.testing.assert_allclose(b.boxes.velocity, s.boxes.velocity, rtol=0, atol=1e-6)
         assert list(b.class_name) == list(s.class_name)
         assert list(b.track_id) == list(s.track_id)
-        np.testing.assert_allclose(b.score, s.score)
+        np.testing.assert_allclose(b.score, s.score, rtol=0, atol=1e-9)
 
 
 def test_round_trip_detection(scenes, tmp_path):
@@ -75,11 +77,31 @@ def test_entry_format_world_frame_size_and_quaternion(tmp_path):
     np.testing.assert_allclose(entry["translation"], [101.0, 205.0, 11.0], atol=1e-9)
     assert entry["size"] == [2.0, 4.0, 1.5]
     c = np.cos(np.pi / 4)
-    np.testing.assert_allclose(entry["rotation"], [c, 0.0, 0.0, c], atol=1e-12)
-    np.testing.assert_allclose(entry["velocity"], [0.0, 3.0], atol=1e-12)
+    np.testing.assert_allclose(entry["rotation"], [c, 0.0, 0.0, c], rtol=0, atol=1e-10)  # 10 decimals
+    assert entry["rotation"] == [0.7071067812, 0.0, 0.0, 0.7071067812]
+    np.testing.assert_allclose(entry["velocity"], [0.0, 3.0], rtol=0, atol=1e-6)
     assert entry["tracking_id"] == "t1" and entry["tracking_name"] == "car"
     assert entry["tracking_score"] == pytest.approx(0.7)
     assert entry["sample_token"] == "000042"
+
+
+def test_values_are_written_at_the_fixed_precision(tmp_path):
+    """Float noise (a few units in the last place) does not change the file; a sub-micrometre size stays > 0."""
+    def write(path, eps):
+        pred = FramePredictions(
+            frame_id="000001",
+            boxes=Boxes3D([[12.3456789012 + eps, -0.1 - 0.2, 1e-17 * (1 if eps else -1)]], [[4.2, 1.8, 2e-7]],
+                          [-1.1195229730548681 + eps], [[0.1 + 0.2 + eps, 0.0]], frame="vehicle_lidar"),
+            class_name=["car"], score=[1 / 3 + eps], track_id=["t"], T_world_from_lidar=np.eye(4))
+        return write_results(path, results_from_predictions([pred], "tracking"))
+
+    a = write(tmp_path / "a.json", 0.0)
+    b = write(tmp_path / "b.json", 4e-15)
+    assert a.read_bytes() == b.read_bytes()
+    entry = json.loads(a.read_text())["results"]["000001"][0]
+    assert entry["translation"] == [12.345679, -0.3, 0.0] and entry["size"] == [1.8, 4.2, 1e-06]
+    assert entry["velocity"] == [0.3, 0.0] and entry["tracking_score"] == 0.333333333
+    read_results(a)  # valid: every size > 0
 
 
 def test_quaternion_yaw_round_trip():

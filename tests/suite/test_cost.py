@@ -13,6 +13,7 @@ from letvic.suite.cost import PeakMemory, ms_per_frame, run_frames
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="peak memory is read from Linux's /proc")
 def test_peak_memory_sees_a_64_mib_allocation():
     with PeakMemory() as mem:
         block = np.ones(64 * 2**20 // 8)  # 64 MiB, touched

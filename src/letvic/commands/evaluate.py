@@ -34,6 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "at most 4); the metrics do not depend on it")
 
 
+def _cpus_available() -> int:
+    """CPUs this process may run on (its affinity where the OS has one, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
 def _fmt(v, spec: str = ".3f") -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
@@ -79,6 +87,7 @@ def format_table(detection, tracking) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from letvic.data.precision import fixed_tree
     from letvic.eval.ground_truth import ground_truth_from_spd
     from letvic.eval.metrics import evaluate, summary_json
     from letvic.eval.protocol import SPD_NUSCENES_V1
@@ -87,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     from letvic.errors import ConfigError
 
     protocol = SPD_NUSCENES_V1
-    workers = args.workers if args.workers is not None else min(4, len(os.sched_getaffinity(0)))
+    workers = args.workers if args.workers is not None else min(4, _cpus_available())
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     gt = ground_truth_from_spd(args.data, args.split, protocol)
@@ -106,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out) if args.out else Path(args.results).resolve().parent
     out_dir.mkdir(parents=True, exist_ok=True)
     out_file = out_dir / "metrics.json"
-    out_file.write_text(json.dumps(summary, indent=2))
+    summary = fixed_tree(summary)  # the values written and printed: letvic.data.precision
+    out_file.write_text(json.dumps(summary, indent=2), encoding="utf-8")
 
     if detection.frames_without_results:
         print(f"letvic evaluate: warning: {detection.frames_without_results} of {detection.frames} frames "

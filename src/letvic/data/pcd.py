@@ -3,7 +3,7 @@
 Parsing is delegated to ``pypcd4``; this module adds the SPD conventions: the fields are x, y, z
 (metres) and intensity (0-255); rows with a non-finite x, y or z are dropped; a missing intensity
 field reads as 0; a missing, truncated or corrupt file raises :class:`letvic.errors.DataFormatError`
-naming the file.
+naming the file. Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from letvic.data.precision import fixed_points
 from letvic.errors import DataFormatError
 
 #: PCD ``DATA`` encodings accepted by :func:`write_pcd` (all three are read).
@@ -83,7 +84,9 @@ def write_pcd(path: str | Path, points: np.ndarray, encoding: str = "binary") ->
 
     Args:
         path: destination file; parent folders are created.
-        points: (N, 4) array of x, y, z (metres) and intensity (0-255); cast to float32.
+        points: (N, 4) array of x, y, z (metres) and intensity (0-255); rounded to multiples of
+            1e-5 (:func:`letvic.data.precision.fixed_points`), then cast to float32. Points already on
+            that grid are written bit for bit; others move by at most 5e-6 m (plus the float32 cast).
         encoding: "ascii", "binary" or "binary_compressed".
 
     Raises:
@@ -93,9 +96,10 @@ def write_pcd(path: str | Path, points: np.ndarray, encoding: str = "binary") ->
 
     if encoding not in PCD_ENCODINGS:
         raise ValueError(f"unknown PCD encoding {encoding!r}; expected one of {PCD_ENCODINGS}")
-    pts = np.asarray(points, dtype=np.float32)
+    pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] != 4:
         raise ValueError(f"points must be (N, 4) x, y, z, intensity; got shape {pts.shape}")
+    pts = fixed_points(pts)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cloud = PointCloud.from_points(pts, _XYZI, (np.float32,) * 4)

@@ -16,7 +16,8 @@ virtuallidar_to_world/{id}.json                                                (
 Translations are accepted nested ``[[x], [y], [z]]`` (as the dataset writes them) or flat
 ``[x, y, z]``; they are written nested. Rotations that are slightly non-orthonormal (real
 infrastructure calibrations deviate by ~1e-3) are replaced by the nearest rotation; a matrix that is
-far from any rotation is an error. Also home of :func:`read_json`, the one JSON loader of the SPD
+far from any rotation is an error. Written values follow :mod:`letvic.data.precision`: rotation
+entries to 1e-10, translations to 1e-6 m. Also home of :func:`read_json`, the one JSON loader of the SPD
 reader, so that every malformed file raises the same :class:`DataFormatError`.
 """
 
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from letvic.data.precision import LENGTH_DECIMALS, UNIT_DECIMALS, fixed_list
 from letvic.errors import DataFormatError
 from letvic.geometry.transforms import is_rigid, make_transform, orthonormalize
 
@@ -120,13 +122,17 @@ def transform_from_json(obj: Any, path: str | Path, field_prefix: str = "") -> n
 
 
 def transform_to_json(T: np.ndarray) -> dict[str, list]:
-    """``{"rotation": 3x3, "translation": [[x], [y], [z]]}`` of a 4x4 transform (SPD's nested layout)."""
+    """``{"rotation": 3x3, "translation": [[x], [y], [z]]}`` of a 4x4 transform (SPD's nested layout).
+
+    Rotation entries are rounded to ``UNIT_DECIMALS`` (1e-10), translations (metres) to
+    ``LENGTH_DECIMALS`` (1e-6 m): :mod:`letvic.data.precision`.
+    """
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         raise ValueError(f"transform must be 4x4, got {T.shape}")
     return {
-        "rotation": [[float(v) for v in row] for row in T[:3, :3]],
-        "translation": [[float(v)] for v in T[:3, 3]],
+        "rotation": [fixed_list(row, UNIT_DECIMALS) for row in T[:3, :3]],
+        "translation": [[v] for v in fixed_list(T[:3, 3], LENGTH_DECIMALS)],
     }
 
 

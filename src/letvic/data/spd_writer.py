@@ -15,9 +15,12 @@ reads them back like the real set. Layout written (REFERENCE section 4)::
 letvic is LiDAR-only: the data_info rows carry every key of the real files, but the image, camera
 intrinsic, LiDAR-to-camera and camera-label paths point to files that are not written. Velocity is
 not an SPD label field and is not written (the reader derives it from the track ids). Timestamps are
-written as integer-microsecond strings. A pair whose ``infrastructure_frame_id`` names a frame that
-is not among the record's infrastructure frames is written as is: that is how a dropped
-infrastructure frame looks in the real data, and the reader falls back to vehicle-only for it.
+written as integer-microsecond strings; every float at the fixed precision of
+:mod:`letvic.data.precision` (metres to 1e-6, radians to 1e-9, rotation entries to 1e-10, PCD points
+on a 1e-5 m grid), so that a root written twice, on any CPU, has the same bytes. A pair whose
+``infrastructure_frame_id`` names a frame that is not among the record's infrastructure frames is
+written as is: that is how a dropped infrastructure frame looks in the real data, and the reader
+falls back to vehicle-only for it.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from types import TracebackType
 from typing import Any
 
 from letvic.data.pcd import PCD_ENCODINGS, write_pcd
+from letvic.data.precision import ANGLE_DECIMALS, LENGTH_DECIMALS, fixed_array, fixed_list
 from letvic.data.spd_calib import CalibKind, write_calibration, write_json
 from letvic.data.structures import AgentFrame, AgentRole, CooperativePair, DatasetSplit, ObjectLabels, SequenceRecord
 from letvic.geometry.transforms import invert
@@ -64,12 +68,19 @@ def _labels_in_lidar(labels: ObjectLabels, frame: AgentFrame) -> ObjectLabels:
 
 
 def label_objects(labels: ObjectLabels) -> list[dict[str, Any]]:
-    """SPD label objects (the common fields) of labels whose boxes are in a LiDAR frame."""
+    """SPD label objects (the common fields) of labels whose boxes are in a LiDAR frame.
+
+    Centres and dimensions (metres) are rounded to 1e-6 m, the yaw (radians) to 1e-9 rad
+    (:mod:`letvic.data.precision`).
+    """
     b = labels.boxes
+    sizes = fixed_array(b.size, LENGTH_DECIMALS).tolist()
+    centers = fixed_array(b.center, LENGTH_DECIMALS).tolist()
+    yaws = fixed_array(b.yaw, ANGLE_DECIMALS).tolist()
     out = []
     for i in range(len(labels)):
-        length, width, height = (float(v) for v in b.size[i])
-        x, y, z = (float(v) for v in b.center[i])
+        length, width, height = sizes[i]
+        x, y, z = centers[i]
         out.append({
             "token": str(labels.token[i]),
             "type": str(labels.spd_type[i]),
@@ -80,7 +91,7 @@ def label_objects(labels: ObjectLabels) -> list[dict[str, Any]]:
             "2d_box": {"xmin": 0.0, "ymin": 0.0, "xmax": 0.0, "ymax": 0.0},
             "3d_dimensions": {"h": height, "w": width, "l": length},
             "3d_location": {"x": x, "y": y, "z": z},
-            "rotation": float(b.yaw[i]),
+            "rotation": yaws[i],
         })
     return out
 
@@ -239,7 +250,7 @@ class SPDWriter:
                     inf_by_id: dict[str, AgentFrame]) -> None:
         inf_id = pair.infrastructure_frame_id
         infra = inf_by_id.get(inf_id) if inf_id is not None else None
-        dx, dy = (float(v) for v in pair.system_error_offset)
+        dx, dy = fixed_list(pair.system_error_offset, LENGTH_DECIMALS)  # metres
         self._coop_rows.append({
             "vehicle_frame": vehicle.frame_id,
             "infrastructure_frame": inf_id if inf_id is not None else "",

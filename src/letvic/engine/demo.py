@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from letvic.data.precision import fixed_tree
 from letvic.errors import ConfigError
 
 #: the shipped checkpoints (package data, so an installed letvic finds them)
@@ -112,7 +113,8 @@ def run_demo(cfg: DemoConfig, progress: bool = True) -> DemoReport:
             "ms_per_frame": run.ms_per_frame, "vehicle_only_frames": run.vehicle_only_frames}
         runs[name] = {p.frame_id: p for p in run.tracking}
         uses_inf[name] = model.cfg.use_infrastructure
-    (cfg.out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    metrics = fixed_tree(metrics)  # the values written (and reported): letvic.data.precision
+    (cfg.out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
 
     pngs: list[Path] = []
     if cfg.draw_frames > 0:

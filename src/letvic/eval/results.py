@@ -11,7 +11,9 @@ with, per entry, ``sample_token``, ``translation`` [x, y, z] (world frame, metre
 ``velocity`` [vx, vy] (world frame, m/s) and either ``tracking_id``, ``tracking_name``,
 ``tracking_score`` (tracking) or ``detection_name``, ``detection_score``, ``attribute_name`` ("")
 (detection). The sample token is the vehicle frame id. World coordinates: vehicle LiDAR -> NovAtel ->
-world, i.e. ``T_world_from_lidar = T_world_from_novatel @ T_novatel_from_lidar``.
+world, i.e. ``T_world_from_lidar = T_world_from_novatel @ T_novatel_from_lidar``. Values are written
+at the fixed precision of :mod:`letvic.data.precision`: metres and m/s to 1e-6, quaternion components
+to 1e-10, scores to 1e-9.
 
 :func:`read_results` validates every entry and raises :class:`~letvic.errors.DataFormatError`
 naming the file, the entry (``results['000009'][3]``) and the field.
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from letvic.data.objects import Detections, TrackedObjects
+from letvic.data.precision import LENGTH_DECIMALS, UNIT_DECIMALS, VALUE_DECIMALS, fixed_array
 from letvic.errors import DataFormatError
 from letvic.eval.protocol import SPD_NUSCENES_V1, EvalProtocol
 from letvic.geometry.boxes import Boxes3D
@@ -267,23 +270,29 @@ def quaternion_to_yaw(q: np.ndarray) -> np.ndarray:
 
 def _entries(sample: SampleBoxes, kind: ResultKind) -> list[dict]:
     b = sample.boxes
-    quat = yaw_to_quaternion(b.yaw)
+    center = fixed_array(b.center, LENGTH_DECIMALS).tolist()
+    wlh = b.size[:, [1, 0, 2]]  # (l, w, h) -> [w, l, h]
+    # a positive size under half a micrometre stays positive (the reader requires sizes > 0)
+    size = np.where(wlh > 0, np.maximum(fixed_array(wlh, LENGTH_DECIMALS), 10.0 ** -LENGTH_DECIMALS), wlh).tolist()
+    rotation = fixed_array(yaw_to_quaternion(b.yaw), UNIT_DECIMALS).tolist()
+    velocity = fixed_array(b.velocity, LENGTH_DECIMALS).tolist()
+    score = fixed_array(sample.score, VALUE_DECIMALS).tolist()
     out = []
     for i in range(len(b)):
         entry = {
             "sample_token": sample.sample_token,
-            "translation": [float(v) for v in b.center[i]],
-            "size": [float(b.size[i, 1]), float(b.size[i, 0]), float(b.size[i, 2])],  # (l, w, h) -> [w, l, h]
-            "rotation": [float(v) for v in quat[i]],
-            "velocity": [float(v) for v in b.velocity[i]],
+            "translation": center[i],
+            "size": size[i],
+            "rotation": rotation[i],
+            "velocity": velocity[i],
         }
         if kind is ResultKind.TRACKING:
             entry["tracking_id"] = str(sample.track_id[i])
             entry["tracking_name"] = str(sample.class_name[i])
-            entry["tracking_score"] = float(sample.score[i])
+            entry["tracking_score"] = score[i]
         else:
             entry["detection_name"] = str(sample.class_name[i])
-            entry["detection_score"] = float(sample.score[i])
+            entry["detection_score"] = score[i]
             entry["attribute_name"] = ""
         out.append(entry)
     return out
@@ -306,7 +315,7 @@ def write_results(path: str | Path, results: Results) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = results_to_json(results)
     text = json.dumps(payload, allow_nan=False)
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -480,7 +489,7 @@ def read_results(
     """Read and validate a results file (see :func:`parse_results` for the checks)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DataFormatError(path, f"cannot read the results file ({exc.strerror or exc})") from None
     try:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from letvic.data.precision import fixed_points
 from letvic.sim.config import LidarConfig
 
 GROUND_ID = -1
@@ -308,6 +309,6 @@ def cast(grid: RayGrid, box_center: np.ndarray, box_size: np.ndarray, box_yaw: n
         refl[on_ground] = ground_reflectivity(xyz[on_ground, :2])
     inten = 255.0 * refl * (0.3 + 0.7 * cosb.reshape(-1)[keep]) * (1.0 - 0.4 * t / max_r)
     inten += rng.uniform(-3.5, 3.5, len(t)).astype(np.float32)  # speckle, std 2
-    points = np.concatenate([xyz, np.clip(inten, 0, 255)[:, None]], axis=1).astype(np.float32)
+    points = fixed_points(np.concatenate([xyz, np.clip(inten, 0, 255)[:, None]], axis=1))  # float32 on the 1e-5 grid
     box_points = np.bincount(ids[ids >= 0], minlength=n_box + n_cyl)[:n_box].astype(np.int64)
     return Sweep(points, ids, box_points, unocc, trunc)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from letvic.data.precision import fixed_points
 from letvic.data.structures import AgentFrame, AgentRole, CooperativePair, DatasetSplit, SequenceRecord
 from letvic.geometry.boxes import Boxes3D
 from letvic.geometry.transforms import compose, invert, make_transform, rotation_z, transform_points
@@ -246,7 +247,7 @@ def simulate_sequence(config: SimConfig, index: int, vehicle_frame_start: int, i
         sweep_i, boxes_i = _cast_in(inf_grid, T_sensor_from_site, _site_boxes(snap_i), snap_i.reflectivity, world,
                                     rng)
         boxes_i = boxes_i.transform(T_inf_from_sensor, "infrastructure_lidar")
-        inf_points = transform_points(T_inf_from_sensor, sweep_i.points)
+        inf_points = fixed_points(transform_points(T_inf_from_sensor, sweep_i.points))  # float32, 1e-5 m grid
         obs_i = side_labels(boxes_i, snap_i.uid, snap_i.spd_type, sweep_i.box_points, sweep_i.box_unoccluded,
                             sweep_i.box_truncated, config.min_points, books["inf"], "inf", iid)
 
@@ -375,4 +376,4 @@ def _write_provenance(path: Path, config: SimConfig, summary: SimSummary) -> Non
 
     figures = {k: v for k, v in dataclasses.asdict(summary).items() if k not in ("root", "split")}
     path.write_text(json.dumps({"letvic_version": __version__, "config": dataclasses.asdict(config),
-                                "summary": figures}, indent=1))
+                                "summary": figures}, indent=1), encoding="utf-8")

@@ -50,7 +50,7 @@ def is_fresh(folder: str | Path, stage: str, key: str) -> bool:
     """True when ``folder`` holds the key file of ``stage`` with exactly ``key``."""
     path = key_path(folder, stage)
     try:
-        return json.loads(path.read_text()).get("key") == key
+        return json.loads(path.read_text(encoding="utf-8")).get("key") == key
     except (OSError, ValueError, AttributeError):
         return False
 

@@ -71,7 +71,7 @@ def recorded_sim_config(root: Path):
     if not record.is_file():
         return None
     try:
-        return from_dict(SimConfig, json.loads(record.read_text())["config"])
+        return from_dict(SimConfig, json.loads(record.read_text(encoding="utf-8"))["config"])
     except (LetvicError, ValueError, KeyError, TypeError):
         return None
 
@@ -126,7 +126,7 @@ def checked_same_ground_truth(main: SuiteDataset, clean: SuiteDataset, split: st
     record = folder / "gt_check.json"
     what = f"clean GT == main GT on {split}"
     if is_fresh(folder, "gt_check", key) and record.is_file():
-        result = json.loads(record.read_text())
+        result = json.loads(record.read_text(encoding="utf-8"))
         log.cached("check", f"{what}: {result['identical']}")
         return bool(result["identical"]), str(result["why"])
     start = time.perf_counter()

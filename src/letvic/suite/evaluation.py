@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from letvic.data.precision import fixed_tree
 from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
 from letvic.suite.rows import METRICS
 from letvic.suite.tracking import TrackOutput
@@ -47,7 +48,7 @@ def _cached_metrics(path: Path) -> dict[str, float | None] | None:
     """The row metrics in a ``metrics.json`` this stage wrote, or None when the file is missing or is
     not one (e.g. overwritten by ``letvic evaluate --out``): the stage then runs again."""
     try:
-        metrics = json.loads(path.read_text())["metrics"]
+        metrics = json.loads(path.read_text(encoding="utf-8"))["metrics"]
         return {k: metrics.get(k) for k in METRICS}
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
@@ -70,9 +71,9 @@ def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthC
     gt = gts.get(root, split)
     det = evaluate_detection(gt, read_results(track.detection, "detection"))
     trk = evaluate_tracking(gt, read_results(track.tracking, "tracking"))
-    summary = summary_json(det, trk)
-    metrics = row_metrics(summary)
-    out.write_text(json.dumps({"metrics": metrics, "summary": summary}, indent=2))
+    summary = fixed_tree(summary_json(det, trk))  # the values written: letvic.data.precision
+    metrics = row_metrics(summary)  # equal to what a cached run reads back
+    out.write_text(json.dumps({"metrics": metrics, "summary": summary}, indent=2), encoding="utf-8")
     mark_done(track.folder, "evaluate", key, track=track.key)
     log.ran("evaluate", what, start)
     return metrics

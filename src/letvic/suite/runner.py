@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from letvic.data.precision import fixed_tree
 from letvic.engine.hardware import hardware_name
 from letvic.errors import LetvicError
 from letvic.suite.cache import StageLog
@@ -188,7 +189,7 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         header[f"data ({kind.value})"] = (str(d.root) + (" (simulated)" if d.simulated else "")) if d.root else d.reason
     cec_none = next((e.name for e in entries if e.suite is Suite.CEC and e.name.endswith("_cec_none")), "")
     results_json = out / "results.json"
-    results_json.write_text(json.dumps({
+    results_json.write_text(json.dumps(fixed_tree({  # floats at the precision of letvic.data.precision
         "header": header, "hardware": hardware, "device": str(device), "budget_min": cfg.budget_min,
         "latencies_ms": list(cfg.latencies_ms), "split": cfg.split, "suites": [s.value for s in cfg.suites],
         "datasets": {k.value: {"root": str(d.root) if d.root else None, "key": d.key, "simulated": d.simulated,
@@ -198,10 +199,10 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         "plots": {k: str(v) for k, v in plots.items()}, "visual": [str(p) for p in pngs],
         "gif": str(gif) if gif else None,
         "stages": [{"stage": r.stage, "what": r.what, "cached": r.cached, "seconds": r.seconds} for r in log.records],
-    }, indent=2, default=str))
+    }), indent=2, default=str), encoding="utf-8")
     results_md = out / "results.md"
     results_md.write_text(render_markdown(rows, costs, {n: c.to_json() for n, c in checkpoints.items()},
-                                          cfg.latencies_ms, header, plots, pngs, gif, out, cec_none))
+                                          cfg.latencies_ms, header, plots, pngs, gif, out, cec_none), encoding="utf-8")
     return SuiteReport(rows, costs, checkpoints, results_json, results_md, plots, pngs, gif, log,
                        time.perf_counter() - start, {k.value: d for k, d in datasets.items()})
 

@@ -51,7 +51,7 @@ def visual_stage(root: Path, split: str, latency_ms: int, models: list[VisualMod
     if frames <= 0 or not models:
         return [], None
     if is_fresh(folder, "visual", key) and index.is_file():
-        listed = json.loads(index.read_text())
+        listed = json.loads(index.read_text(encoding="utf-8"))
         pngs = [Path(p) for p in listed["pngs"]]
         gif = Path(listed["gif"]) if listed["gif"] else None
         if all(p.is_file() for p in pngs) and (gif is None or gif.is_file()):
