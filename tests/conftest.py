@@ -9,9 +9,13 @@ Set here, before any test imports numpy or torch (a variable already set in the 
 - ``MPLBACKEND=Agg``: no display needed, no interactive backend probed (matplotlib's own DejaVu fonts
   are used; no system font is needed).
 - ``PYTHONUTF8=1``: subprocesses (the CLI, scripts) read and write UTF-8 whatever the locale.
-- hypothesis: the profile "letvic", without an example database (nothing is written into the
-  checkout, which may be read-only) and derandomised (the same examples on every machine and every
-  run); ``pytest --hypothesis-profile default`` explores at random as hypothesis does by default.
+- hypothesis: the profile "letvic", without an example database and derandomised (the same
+  examples on every machine and every run); ``pytest --hypothesis-profile default`` explores at
+  random, with its database, as hypothesis does by default.
+
+No test writes into the checkout, which may be read-only: outputs go to ``tmp_path``; the caches of
+pytest (``.pytest_cache``, a warning where it cannot write) and of hypothesis (``.hypothesis/constants``,
+skipped silently) are optional.
 
 Floats written by letvic follow :mod:`letvic.data.precision`; tests that compare files with committed
 ones allow its rounding step (tests/data/test_fixture.py).
