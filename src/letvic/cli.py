@@ -20,7 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("letvic.commands.evaluate", "nuScenes-protocol detection and tracking metrics of a results file"),
     "train": ("letvic.commands.train", "train LET-VIC / LET-V on an SPD root (single process or torchrun)"),
     "track": ("letvic.commands.track", "track an SPD split with a checkpoint and write results files"),
-    "baseline": ("letvic.commands.baseline", "PointPillars + AB3DMOT over an SPD split; writes results files"),
+    "baseline": ("letvic.commands.baseline", "PointPillars (or LET-VIC detections) + AB3DMOT over an SPD split; "
+                 "writes results files"),
     "demo": ("letvic.commands.demo", "simulate, track with the shipped LET-VIC and LET-V, evaluate, draw"),
     "benchmark": ("letvic.commands.benchmark", "the paper's tables (latency, CEC, sparse), cost and visuals, cached"),
 }

@@ -1,25 +1,33 @@
-"""Tracking by detection over a dataset: a PointPillars checkpoint per frame, then AB3DMOT.
+"""Tracking by detection over a dataset: a per-frame detector, then AB3DMOT.
 
-:func:`load_detector` rebuilds a detector from a weights file written by ``letvic train --model
-pointpillars`` (its configuration travels in the metadata); :func:`detect_and_track` runs it over
-every sequence of an :class:`~letvic.data.spd_reader.SPDDataset` (time order, a fresh tracker per
-sequence) and returns the same :class:`~letvic.engine.inference.InferenceRun` as LET-VIC's
-``track_dataset``, so the results files and metrics are produced the same way.
+Any detector with the small :class:`FrameDetector` interface can be tracked: the PointPillars
+baselines (:class:`~letvic.baselines.pointpillars.detector.PointPillars`) and LET-VIC's own
+detections (:class:`~letvic.baselines.letvic_detector.LETVICDetector`, the suite's diagnostic row
+"LET-VIC detections + AB3DMOT"). :func:`load_detector` rebuilds a PointPillars detector from a
+weights file written by ``letvic train --model pointpillars`` (its configuration travels in the
+metadata); :func:`load_frame_detector` takes either kind of checkpoint. :func:`detect_and_track`
+runs a detector over every sequence of an :class:`~letvic.data.spd_reader.SPDDataset` (time order,
+the detector reset and a fresh tracker per sequence) and returns the same
+:class:`~letvic.engine.inference.InferenceRun` as LET-VIC's ``track_dataset``, so the results files
+and metrics are produced the same way.
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from letvic.baselines.ab3dmot.tracker import AB3DMOT, AB3DMOTConfig
-from letvic.baselines.pointpillars.config import FusionMode, PointPillarsConfig
+from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.detector import PointPillars
+from letvic.data.objects import Detections
 from letvic.data.spd_reader import SPDDataset
+from letvic.data.structures import CooperativeFrame
 from letvic.engine.checkpoint import load_weights
 from letvic.engine.inference import InferenceRun
 from letvic.errors import DataFormatError
@@ -33,6 +41,27 @@ ARCHITECTURE = "pointpillars"
 #: every detection starts a track, so the hundreds of low-score boxes a detector reports for mAP would
 #: cost AB3DMOT ~10x the time (200 vs 26 ms per frame at 300 vs 90 boxes) for tracks that never reach min_hits
 DEFAULT_TRACKING_MIN_SCORE = 0.1
+
+
+@runtime_checkable
+class FrameDetector(Protocol):
+    """What :func:`detect_and_track` needs of a detector: one call per frame, in time order.
+
+    ``eval()`` puts it in inference mode; ``reset()`` is called at the start of every sequence
+    (a detector that keeps state across frames, e.g. LET-VIC's track queries, restarts it; a
+    single-frame one does nothing); ``detect(frame)`` returns the frame's scored boxes in the
+    vehicle LiDAR frame (metres, radians); ``vehicle_only(frame)`` says whether that frame was
+    detected from the vehicle sweep alone (no infrastructure sweep, or a detector that never reads
+    one; counted as ``InferenceRun.vehicle_only_frames``).
+    """
+
+    def eval(self) -> object: ...
+
+    def reset(self) -> None: ...
+
+    def detect(self, frame: CooperativeFrame) -> Detections: ...
+
+    def vehicle_only(self, frame: CooperativeFrame) -> bool: ...
 
 
 def load_detector(path: str | Path, device: torch.device | str = "cpu") -> PointPillars:
@@ -60,13 +89,32 @@ def load_detector(path: str | Path, device: torch.device | str = "cpu") -> Point
     return model.to(device).eval()
 
 
+def load_frame_detector(path: str | Path, device: torch.device | str = "cpu") -> FrameDetector:
+    """A :class:`FrameDetector` (in eval mode) from a weights file written by training: a PointPillars
+    checkpoint gives its detector (:func:`load_detector`), a LET-VIC / LET-V one a
+    :class:`~letvic.baselines.letvic_detector.LETVICDetector` (the model's own detections).
+
+    Raises:
+        DataFormatError: an unreadable file, or a PointPillars checkpoint that does not load.
+        ConfigError: a LET-VIC checkpoint without its model configuration.
+    """
+    from letvic.engine.checkpoint import load_metadata
+
+    if load_metadata(path).get("architecture", "letvic") == ARCHITECTURE:
+        return load_detector(path, device)
+    from letvic.baselines.letvic_detector import LETVICDetector
+    from letvic.engine.trainer import load_model
+
+    return LETVICDetector(load_model(path, device)).eval()
+
+
 @torch.no_grad()
-def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DMOTConfig | None = None,
+def detect_and_track(detector: FrameDetector, dataset: SPDDataset, tracker: AB3DMOTConfig | None = None,
                      progress: bool = True) -> InferenceRun:
     """Detect every frame of ``dataset`` and track the detections with AB3DMOT, sequence by sequence.
 
     Args:
-        detector: the detector (put in eval mode here).
+        detector: any :class:`FrameDetector` (put in eval mode here; reset at each sequence start).
         dataset: the frames (latency and calibration as the dataset pairs them).
         tracker: AB3DMOT parameters, including the tracking frame and ``min_score`` (default: DAIR-V2X's,
             vehicle frame, ``min_score`` = :data:`DEFAULT_TRACKING_MIN_SCORE`).
@@ -75,8 +123,8 @@ def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DM
     Returns:
         the run: ``tracking`` (confirmed tracks per frame, at most the protocol's 500 boxes, best
         scores kept, ``capped_frames`` counted), ``detection`` (the detector's boxes per frame),
-        ``frames``, ``vehicle_only_frames`` (no infrastructure sweep, or a vehicle-only detector),
-        ``seconds`` (detection + tracking wall time, excluding data reading).
+        ``frames``, ``vehicle_only_frames`` (``detector.vehicle_only``: no infrastructure sweep, or a
+        vehicle-only detector), ``seconds`` (detection + tracking wall time, excluding data reading).
     """
     detector.eval()
     config = tracker or AB3DMOTConfig(min_score=DEFAULT_TRACKING_MIN_SCORE)
@@ -85,6 +133,7 @@ def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DM
     bar = tqdm(total=len(dataset), desc="detect+track", unit="frame", disable=not progress, dynamic_ncols=True)
     for indices in dataset.sequences().values():
         ab3dmot = AB3DMOT(config)
+        detector.reset()
         for index in indices:
             frame = dataset[index]
             pose = frame.vehicle.T_world_from_lidar
@@ -93,7 +142,7 @@ def detect_and_track(detector: PointPillars, dataset: SPDDataset, tracker: AB3DM
             tracks = ab3dmot.step(detections, pose)
             run.seconds += time.perf_counter() - t0
             run.frames += 1
-            run.vehicle_only_frames += frame.infrastructure is None or detector.cfg.fusion is FusionMode.VEHICLE
+            run.vehicle_only_frames += bool(detector.vehicle_only(frame))
             if len(tracks) > max_tracks:
                 tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
                 run.capped_frames += 1

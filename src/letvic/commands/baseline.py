@@ -1,4 +1,9 @@
-r"""Tracking by detection: a PointPillars checkpoint per frame, AB3DMOT across frames; writes the results files.
+r"""Tracking by detection: a detector per frame, AB3DMOT across frames; writes the results files.
+
+The detector is a PointPillars checkpoint (``letvic train --model pointpillars``), or a LET-VIC /
+LET-V checkpoint: then LET-VIC's own per-frame detections (the boxes of its detection results file)
+are tracked by AB3DMOT instead of by its query life cycle ("LET-VIC detections + AB3DMOT", a
+diagnostic that separates detection quality from association).
 
 Example:
   letvic baseline --detector runs/pointpillars_early_small/final.safetensors --data sim/benchmark \
@@ -15,7 +20,8 @@ import argparse
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--detector", required=True,
-                   help="PointPillars weights written by letvic train --model pointpillars (.safetensors)")
+                   help="detector weights (.safetensors): PointPillars (letvic train --model pointpillars), or "
+                        "LET-VIC / LET-V (letvic train): its own detections, tracked by AB3DMOT")
     p.add_argument("--data", required=True, help="SPD root")
     p.add_argument("--split", default="val", help="train, val, test or all (default val)")
     p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
@@ -33,7 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
-    from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_detector
+    from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_frame_detector
+    from letvic.baselines.pointpillars.detector import PointPillars
     from letvic.commands.track import detection_path
     from letvic.data.latency import LatencyConvention
     from letvic.data.spd_reader import SPDDataset
@@ -41,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from letvic.eval.results import results_from_predictions, write_results
 
     device = pick_device(args.device)
-    detector = load_detector(args.detector, device)
+    detector = load_frame_detector(args.detector, device)
     split = None if args.split == "all" else args.split
     ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
                     latency_convention=LatencyConvention.parse(args.latency_convention))
@@ -51,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
     run_ = detect_and_track(detector, ds, tracker, progress=not args.no_progress)
     tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
     detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
-    print(f"PointPillars ({detector.cfg.fusion.value} fusion) + AB3DMOT ({args.tracking_frame} frame): "
+    if isinstance(detector, PointPillars):
+        name = f"PointPillars ({detector.cfg.fusion.value} fusion)"
+    else:  # a LETVICDetector: the model's own detections
+        name = ("LET-VIC" if detector.model.cfg.use_infrastructure else "LET-V") + " detections"
+    print(f"{name} + AB3DMOT ({args.tracking_frame} frame): "
           f"{run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on {device}; "
           f"vehicle-only frames (no infrastructure sweep, or a vehicle-only detector): {run_.vehicle_only_frames}; "
           f"frames capped at the protocol's box limit: {run_.capped_frames}")

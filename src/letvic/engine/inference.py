@@ -23,6 +23,12 @@ from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
 from letvic.overrides import apply_overrides
 
+#: the detection results file keeps the queries scoring at least this (a low score: mAP integrates the
+#: whole precision-recall curve)
+DEFAULT_MIN_DETECTION_SCORE = 0.05
+#: at most this many detections per frame in the detection results file (best scores kept)
+DEFAULT_MAX_DETECTIONS = 300
+
 
 @dataclass
 class InferenceRun:
@@ -62,8 +68,10 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
 
 
 @torch.no_grad()
-def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True, min_detection_score: float = 0.05,
-                  max_detections: int = 300, max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample) -> InferenceRun:
+def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True,
+                  min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
+                  max_detections: int = DEFAULT_MAX_DETECTIONS,
+                  max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample) -> InferenceRun:
     """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence.
 
     A results file may hold at most ``max_tracks`` boxes per frame (the protocol's limit): a frame

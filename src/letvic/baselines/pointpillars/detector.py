@@ -224,6 +224,15 @@ class PointPillars(nn.Module):
         boxes3d = Boxes3D(b[keep, :3], b[keep, 3:6], b[keep, 6], frame=side.role.lidar_frame)
         return Detections.from_class_indices(boxes3d, labels[keep], s[keep], cfg.classes)
 
+    def reset(self) -> None:
+        """Start of a sequence (:class:`letvic.baselines.pipeline.FrameDetector`): nothing to reset, a
+        single-frame detector keeps no state between frames."""
+
+    def vehicle_only(self, frame: CooperativeFrame) -> bool:
+        """True when ``frame`` is detected from the vehicle sweep alone: it has no infrastructure sweep,
+        or this detector never reads one (``FusionMode.VEHICLE``)."""
+        return frame.infrastructure is None or self.cfg.fusion is FusionMode.VEHICLE
+
     @torch.no_grad()
     def detect(self, frame: CooperativeFrame | ModelInputs, T_veh_from_inf: np.ndarray | None = None) -> Detections:
         """Detections of one frame in the vehicle LiDAR frame (call ``eval()`` first for inference).
