@@ -16,10 +16,10 @@ def test_benchmark_without_checkpoints(tmp_path, capsys):
                "--assets", str(tmp_path / "none"), "--preset", "tiny", "--no-progress"])
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
-    assert len(data["rows"]) == 6 * 2 and {r["status"] for r in data["rows"]} == {"not available (run with --train)"}
+    assert len(data["rows"]) == 7 * 2 and {r["status"] for r in data["rows"]} == {"not available (run with --train)"}
     assert data["latencies_ms"] == [0, 100] and data["suites"] == ["latency"]
     assert "not available (run with --train)" in (out / "results.md").read_text()
-    assert "0/12 rows with metrics" in capsys.readouterr().out
+    assert "0/14 rows with metrics" in capsys.readouterr().out
 
 
 def test_benchmark_bad_flags(tmp_path, capsys):
@@ -36,9 +36,12 @@ def test_a_checkpoint_that_does_not_load_is_a_row(tmp_path):
     (assets / "letvic_tiny.safetensors").write_bytes(b"not a safetensors file")
     out = tmp_path / "bench"
     rc = main(["benchmark", "--data", str(FIXTURE), "--suite", "latency", "--latencies", "0", "--out", str(out),
-               "--assets", str(assets), "--preset", "tiny", "--models", "letvic_tiny", "--no-progress"])
+               "--assets", str(assets), "--preset", "tiny", "--models", "letvic_tiny,letvic_tiny_ab3dmot",
+               "--no-progress"])
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
-    assert [r["status"][:39] for r in data["rows"]] == ["not available (checkpoint does not load"]
-    assert data["checkpoints"]["letvic_tiny"]["status"].startswith("not available (checkpoint does not load")
-    assert data["cost"][0]["status"].startswith("not available")
+    # LET-VIC detections + AB3DMOT runs letvic_tiny's file: it does not load either
+    assert [r["status"][:39] for r in data["rows"]] == ["not available (checkpoint does not load"] * 2
+    for name in ("letvic_tiny", "letvic_tiny_ab3dmot"):
+        assert data["checkpoints"][name]["status"].startswith("not available (checkpoint does not load")
+    assert all(c["status"].startswith("not available") for c in data["cost"]) and len(data["cost"]) == 2

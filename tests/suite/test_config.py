@@ -37,14 +37,25 @@ def test_clean_sim_keeps_the_scenes_and_drops_the_error():
 def test_model_entries_match_the_checkpoint_names():
     entries = model_entries()
     names = [e.name for e in entries]
-    assert names[:6] == ["letvic_small", "letv_small", "pointpillars_small_vehicle", "pointpillars_small_early",
-                         "pointpillars_small_intermediate", "pointpillars_small_late"]
-    assert names[6:10] == [f"letvic_small_cec_{m}" for m in ("none", "global", "per_query", "predicted")]
-    assert all(e.checkpoint == ASSETS / f"{e.name}.safetensors" for e in entries)
+    assert names[:7] == ["letvic_small", "letv_small", "pointpillars_small_vehicle", "pointpillars_small_early",
+                         "pointpillars_small_intermediate", "pointpillars_small_late", "letvic_small_ab3dmot"]
+    assert names[7:11] == [f"letvic_small_cec_{m}" for m in ("none", "global", "per_query", "predicted")]
+    assert all(e.checkpoint == ASSETS / f"{e.train_name}.safetensors" for e in entries)
+    assert all(e.train_name == e.name for e in entries if e.name != "letvic_small_ab3dmot")
     assert {e.kind for e in entries[2:6]} == {ModelKind.POINTPILLARS}
     sparse = [e for e in entries if e.suite is Suite.SPARSE]
     assert [e.display for e in sparse] == ["LET-V", "LET-VIC"] and all(e.train_data is DataKind.SPARSE for e in sparse)
     assert model_entries("tiny", Path("/x"))[0].checkpoint == Path("/x/letvic_tiny.safetensors")
+
+
+def test_letvic_ab3dmot_runs_letvics_checkpoint():
+    by_name = {e.name: e for e in model_entries("tiny", Path("/x"))}
+    diag, vic = by_name["letvic_tiny_ab3dmot"], by_name["letvic_tiny"]
+    assert diag.display == "LET-VIC detections + AB3DMOT" and diag.suite is Suite.LATENCY
+    assert diag.kind is ModelKind.LETVIC_AB3DMOT and diag.kind.tracked_by_ab3dmot
+    assert ModelKind.POINTPILLARS.tracked_by_ab3dmot and not ModelKind.LETVIC.tracked_by_ab3dmot
+    assert diag.checkpoint == vic.checkpoint == Path("/x/letvic_tiny.safetensors")  # no file of its own
+    assert diag.train_name == "letvic_tiny" and diag.train_config() == vic.train_config()
 
 
 def test_train_configs_of_the_entries():

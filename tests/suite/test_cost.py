@@ -48,5 +48,10 @@ def test_run_frames_times_each_frame_of_a_letvic_and_a_pointpillars_run(tmp_path
     letvic_seconds = run_frames(entries["letvic_tiny"], LETVIC(tiny()), frames)
     pp = PointPillars(preset("tiny", FusionMode.EARLY))
     pp_seconds = run_frames(entries["pointpillars_tiny_early"], pp, frames)
-    for seconds in (letvic_seconds, pp_seconds):
+    from letvic.baselines.letvic_detector import LETVICDetector
+
+    detector = LETVICDetector(LETVIC(tiny()))
+    diag_seconds = run_frames(entries["letvic_tiny_ab3dmot"], detector, frames)  # LET-VIC's step + AB3DMOT
+    assert detector.state.timestamp is not None  # the model stepped through the frames (its state moved on)
+    for seconds in (letvic_seconds, pp_seconds, diag_seconds):
         assert len(seconds) == 3 and all(s > 0 for s in seconds)

@@ -79,14 +79,29 @@ def test_margin_table_sets_ours_beside_the_papers():
     rows = [row("LET-VIC", 0, 0.30, 0.40, 1.2), row("LET-V", 0, 0.20, 0.45, 1.5),
             row("PointPillars (early) + AB3DMOT", 0, 0.35, 0.30, 1.0),
             row("PointPillars (late) + AB3DMOT", 0, 0.25, 0.38, 0.9),
+            row("LET-VIC detections + AB3DMOT", 0, 0.30, 0.50, 0.8),  # a diagnostic: never the best baseline
             row("LET-VIC (CEC global)", 0, 0.30, 0.40, 1.2, "cec"), row("LET-VIC (CEC none)", 0, 0.28, 0.41, 1.3, "cec")]
     body = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): [c.strip() for c in line.strip("|").split("|")[2:]]
             for line in margin_table(rows, [0, 100])[2:]}
     assert body[("LET-VIC - LET-V", "0")] == ["+10.0 / +15.0", "-5.0 / +17.3", "-0.300 / -0.413"]
     # the best baseline per metric: early's mAP, late's AMOTA and AMOTP
     assert body[("LET-VIC - best tracking-by-detection", "0")] == ["-5.0 / +13.7", "+2.0 / +13.1", "+0.300 / -0.122"]
+    # ours only (the paper has no such row): LET-VIC's association against AB3DMOT's on its detections
+    assert body[("LET-VIC - LET-VIC detections + AB3DMOT", "0")] == ["+0.0 / -", "-10.0 / -", "+0.400 / -"]
+    assert ("LET-VIC - LET-VIC detections + AB3DMOT", "100") not in body
     assert body[("CEC global - CEC none", "0")] == ["+2.0 / +6.4", "-1.0 / +4.7", "-0.100 / -0.038"]
     assert body[("LET-VIC - LET-V", "100")] == ["- / +12.3", "- / +16.4", "- / -0.397"]  # no rows of ours at 100 ms
     assert body[("sparse: LET-VIC - LET-V", "0")] == ["- / +2.2", "- / +6.7", "- / -"]
     assert ("sparse: LET-VIC - LET-V", "100") not in body  # reported by neither
     assert margin(rows[0], None) is None and best_of([]) is None
+
+
+def test_table_one_explains_the_diagnostic_row_when_it_is_there(tmp_path):
+    from letvic.suite.tables import LETVIC_AB3DMOT_NOTE
+
+    vic = _row("letvic", "main", 0, 0.5, 0.4, "latency")
+    diag = ResultRow("latency", "letvic_ab3dmot", "LET-VIC detections + AB3DMOT", "main", 0, mAP=0.5, AMOTA=0.3)
+    with_diag = render_markdown([vic, diag], [], {}, [0], {}, {}, [], None, tmp_path, "")
+    table_one = with_diag.split("## Table I")[1].split("\n## ")[0]
+    assert "| LET-VIC detections + AB3DMOT | 0.500 / 0.300 / - |" in table_one and LETVIC_AB3DMOT_NOTE in table_one
+    assert LETVIC_AB3DMOT_NOTE not in render_markdown([vic], [], {}, [0], {}, {}, [], None, tmp_path, "")

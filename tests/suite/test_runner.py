@@ -27,9 +27,10 @@ def first_run(tmp_path_factory):
 
 def test_all_suites_write_every_output(first_run):
     cfg, report = first_run
-    # latency: 6 models, cec: 4 modes x (error, no error), sparse: 2 models; each at 2 latencies
+    # latency: 7 models (with LET-VIC detections + AB3DMOT), cec: 4 modes x (error, no error), sparse: 2 models;
+    # each at 2 latencies
     by_suite = {s.value: [r for r in report.rows if r.suite == s.value] for s in Suite}
-    assert len(by_suite["latency"]) == 6 * 2 and len(by_suite["cec"]) == 4 * 2 * 2 and len(by_suite["sparse"]) == 2 * 2
+    assert len(by_suite["latency"]) == 7 * 2 and len(by_suite["cec"]) == 4 * 2 * 2 and len(by_suite["sparse"]) == 2 * 2
     assert all(r.ok for r in report.rows), [(r.model, r.status) for r in report.rows if not r.ok]
     for r in report.rows:
         assert 0.0 <= r.mAP <= 1.0 and r.AMOTA is not None and r.mAP_car is not None and r.frames > 0
@@ -52,13 +53,14 @@ def test_all_suites_write_every_output(first_run):
     for title in ("Table I", "Table II", "Table III", "Cost per frame", "Checkpoints", "Visual comparison"):
         assert title in md
     assert "PointPillars (late) + AB3DMOT" in md and "LET-VIC (CEC per_query)" in md and "recovered mAP" in md
+    assert "| LET-VIC detections + AB3DMOT | 0 |" in md.split("## Table I")[1].split("## Table III")[0]
 
     assert set(report.plots) == {"latency", "cec", "sparse"}
     for png in report.plots.values():
         assert png.is_file() and png.stat().st_size > 10_000 and f"]({png.relative_to(cfg.out)})" in md
     assert len(report.visual) == 2 and all(p.is_file() for p in report.visual)
     with Image.open(report.gif) as gif:
-        assert gif.n_frames == 2 and gif.size[0] > 5 * gif.size[1]  # GT + 6 latency-suite models side by side
+        assert gif.n_frames == 2 and gif.size[0] > 6 * gif.size[1]  # GT + 7 latency-suite models side by side
 
     costs = {c.model: c for c in report.costs}
     assert len(costs) == len(data["checkpoints"])
@@ -73,9 +75,29 @@ def test_all_suites_write_every_output(first_run):
     assert early.sent_bytes_fp32 == pytest.approx(early.raw_points_bytes, rel=0.5)  # early fusion sends the points
     assert mid.sent_bytes_fp32 > 0 and costs["pointpillars_tiny_vehicle"].sent_bytes_fp32 == 0
     assert costs["pointpillars_tiny_late"].sent_bytes_fp32 >= 0
+    diag = costs["letvic_tiny_ab3dmot"]  # LET-VIC's model, and what it is sent; its time adds AB3DMOT's
+    assert (diag.parameters, diag.macs, diag.sent_bytes_fp32, diag.what_is_sent) == \
+        (vic.parameters, vic.macs, vic.sent_bytes_fp32, vic.what_is_sent) and diag.ms_per_frame > 0
 
     ran = {r.stage for r in report.log.records if not r.cached}
     assert ran == STAGES
+
+
+def test_letvic_ab3dmot_row_runs_letvics_checkpoint_through_ab3dmot(first_run):
+    cfg, report = first_run
+    assert report.checkpoints["letvic_tiny_ab3dmot"].sha256 == report.checkpoints["letvic_tiny"].sha256
+    trained = [r.what for r in report.log.records if r.stage == "train" and not r.cached]
+    assert not any("ab3dmot" in w for w in trained) and not (cfg.out / "train" / "letvic_tiny_ab3dmot").exists()
+    for ms in cfg.latencies_ms:
+        own, diag = (cfg.out / "track" / "main" / name / f"{ms}ms" for name in ("letvic_tiny", "letvic_tiny_ab3dmot"))
+        assert (diag / "detection.json").read_text() == (own / "detection.json").read_text()  # its detections
+        key, own_key = (json.loads((d / "track.key.json").read_text()) for d in (diag, own))
+        assert key["inputs"]["tracker"] == "ab3dmot" and key["key"] != own_key["key"]
+    rows = {(r.model, r.latency_ms): r for r in report.rows if r.suite == "latency"}
+    for ms in cfg.latencies_ms:
+        diag = rows[("letvic_tiny_ab3dmot", ms)]
+        assert diag.display == "LET-VIC detections + AB3DMOT" and diag.mAP == rows[("letvic_tiny", ms)].mAP
+        assert diag.vehicle_only_frames < diag.frames  # LET-VIC reads the infrastructure: tracked at every latency
 
 
 def test_rerun_is_cached_and_a_new_latency_redoes_only_its_stages(first_run):

@@ -61,3 +61,25 @@ def test_a_two_stage_checkpoint_counts_both_stages(tmp_path):
     assert info.source == "shipped" and info.steps == 2 + 1  # stage 2's step and stage 1's two
     own = [checkpoint_metadata(p)["training"]["seconds"] for p in (first.final_weights, second.final_weights)]
     assert info.train_s == pytest.approx(sum(own), abs=0.11)  # both stages' training time
+
+
+def test_letvic_ab3dmot_uses_letvics_checkpoint_and_trains_no_copy(tmp_path):
+    entries = {e.name: e for e in model_entries("tiny", tmp_path / "assets")}
+    diag, vic = entries["letvic_tiny_ab3dmot"], entries["letvic_tiny"]
+    datasets = {DataKind.MAIN: SuiteDataset(DataKind.MAIN, FIXTURE, given_root_key(FIXTURE))}
+    cfg = SuiteConfig(out=tmp_path / "out", preset="tiny", train=True, train_overrides=TWO_STEPS[:3] + ("max_iters=1",),
+                      assets=tmp_path / "assets", budget_min=5, threads=1, progress=False)
+    log = StageLog(quiet=True)
+    first = resolve_checkpoint(diag, cfg, datasets, log)  # asks first: trains letvic_tiny's run, not its own
+    assert first.available and first.path == cfg.out / "train" / "letvic_tiny" / "final.safetensors"
+    assert [(r.what, r.cached) for r in log.records] == [("letvic_tiny (1 steps)", False)]
+    own = resolve_checkpoint(vic, cfg, datasets, log)
+    assert (own.path, own.sha256) == (first.path, first.sha256) and log.records[-1].cached
+    again = resolve_checkpoint(diag, cfg, datasets, log)
+    assert again.sha256 == first.sha256 and log.records[-1].what == "letvic_tiny (for letvic_tiny_ab3dmot)"
+    assert sorted(p.name for p in (cfg.out / "train").iterdir()) == ["letvic_tiny"]  # one training run
+
+    vic.checkpoint.parent.mkdir(parents=True)
+    shutil.copy(first.path, vic.checkpoint)  # shipped: letvic_tiny's file is the diagnostic row's too
+    shipped = resolve_checkpoint(diag, replace(cfg, train=False), datasets, StageLog(quiet=True))
+    assert shipped.source == "shipped" and shipped.path == vic.checkpoint and shipped.sha256 == first.sha256

@@ -44,10 +44,19 @@ class Suite(enum.Enum):
 
 
 class ModelKind(enum.Enum):
-    """How a checkpoint is run: LETVIC (LET-VIC / LET-V, ``track_dataset``) or POINTPILLARS (+ AB3DMOT)."""
+    """How a checkpoint is run: LETVIC (LET-VIC / LET-V, ``track_dataset``), POINTPILLARS (+ AB3DMOT),
+    or LETVIC_AB3DMOT (a LET-VIC checkpoint's own per-frame detections tracked by AB3DMOT:
+    :class:`letvic.baselines.letvic_detector.LETVICDetector` through ``detect_and_track``)."""
 
     LETVIC = "letvic"
     POINTPILLARS = "pointpillars"
+    LETVIC_AB3DMOT = "letvic_ab3dmot"
+
+    @property
+    def tracked_by_ab3dmot(self) -> bool:
+        """True when the model's per-frame detections are tracked by AB3DMOT
+        (:func:`letvic.baselines.pipeline.detect_and_track`), not by the model itself."""
+        return self in (ModelKind.POINTPILLARS, ModelKind.LETVIC_AB3DMOT)
 
 
 class DataKind(enum.Enum):
@@ -64,16 +73,20 @@ class ModelEntry:
     """One model of the suite.
 
     Attributes:
-        name: the checkpoint stem, also the ``--models`` name and the run folder name ("letvic_small").
+        name: the ``--models`` name and the folder name of its track and cost stages; also the
+            checkpoint stem and the training run folder, unless ``weights_of`` names another entry.
         display: the table name ("LET-VIC", "PointPillars (early) + AB3DMOT").
         kind: how it is run.
         suite: the suite whose table it belongs to.
-        checkpoint: the shipped weights (``src/letvic/assets/models/<name>.safetensors``).
+        checkpoint: the shipped weights (``src/letvic/assets/models/<train_name>.safetensors``).
         train_preset: the preset ``--train`` trains it from (``TrainConfig.for_preset``, or
             ``TrainConfig.for_pointpillars`` with ``fusion`` for PointPillars).
         train_overrides: ``--set`` overrides on top of the preset ("model.use_infrastructure=false").
         train_data: the dataset whose train split it is trained on.
         fusion: PointPillars fusion mode ("vehicle", "early", "intermediate", "late"); "" for LET-VIC.
+        weights_of: the name of the entry whose checkpoint this one runs ("": its own). An entry that
+            runs another's weights differently (``letvic_small_ab3dmot`` runs ``letvic_small``'s)
+            shares its checkpoint file and its suite training run: ``--train`` trains it once.
     """
 
     name: str
@@ -85,6 +98,13 @@ class ModelEntry:
     train_overrides: tuple[str, ...] = ()
     train_data: DataKind = DataKind.MAIN
     fusion: str = ""
+    weights_of: str = ""
+
+    @property
+    def train_name(self) -> str:
+        """The model whose weights this entry runs: its checkpoint stem and the suite's training run
+        folder (``out/train/<train_name>/``)."""
+        return self.weights_of or self.name
 
     def train_config(self, extra_overrides: tuple[str, ...] = (), time_budget_s: float = 0.0, threads: int = 0,
                      device: str = "auto"):

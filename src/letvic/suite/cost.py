@@ -5,7 +5,8 @@
   ``detect`` (None when it cannot count it).
 - inference ms per frame and peak memory: loading the model and running ``cost_frames`` consecutive
   real frames as the tracking stage runs them (LET-VIC: the model's step with its track state;
-  PointPillars: ``detect`` + AB3DMOT). ms per frame: the median wall time of the frames after the
+  PointPillars and LET-VIC detections + AB3DMOT: ``detect`` + AB3DMOT, the latter's ``detect``
+  being LET-VIC's step). ms per frame: the median wall time of the frames after the
   first (a warm-up), model and tracker only, CUDA synchronised - measured here rather than taken
   from the tracking runs, so that the cost table can be re-measured on a quiet machine in seconds
   (delete ``OUT/cost``). Peak memory, CPU: in a fresh process (``spawn``, the suite's thread count),
@@ -15,7 +16,9 @@
   frames (weights included), after a reset, in this process.
 - bytes sent: what the vehicle receives per frame from the infrastructure. LET-VIC: the
   infrastructure side's multi-level BEV feature maps (``LETVIC.side_features``) that VIC
-  cross-attention samples, at float32 and float16; LET-V and PointPillars (vehicle): 0; early fusion:
+  cross-attention samples, at float32 and float16 (LET-VIC detections + AB3DMOT: the same model, the
+  same bytes; its parameters and MACs are LET-VIC's too, AB3DMOT has no weights and is not counted in
+  MACs, only in ms per frame); LET-V and PointPillars (vehicle): 0; early fusion:
   the raw points; intermediate fusion: the infrastructure's finest trunk level (what the detector
   warps and fuses); late fusion: the infrastructure side's decoded boxes x 9 values. The raw
   infrastructure point cloud (N x 4 float32) is the reference.
@@ -88,7 +91,8 @@ def _frames(dataset: SuiteDataset, split: str, n: int) -> list:
 
 def run_frames(entry: ModelEntry, model, frames: list) -> list[float]:
     """Inference over ``frames`` as the tracking stage runs it (LET-VIC: one track state through the
-    frames; PointPillars: ``detect`` and one AB3DMOT tracker), without gradients.
+    frames; PointPillars, LET-VIC detections + AB3DMOT: ``reset``, then ``detect`` and one AB3DMOT
+    tracker), without gradients.
 
     Returns:
         the wall seconds of each frame (model and tracker; CUDA synchronised).
@@ -97,11 +101,12 @@ def run_frames(entry: ModelEntry, model, frames: list) -> list[float]:
 
     device = next(model.parameters()).device
     model.eval()
-    if entry.kind is ModelKind.POINTPILLARS:
+    if entry.kind.tracked_by_ab3dmot:
         from letvic.baselines.ab3dmot.tracker import AB3DMOT, AB3DMOTConfig
         from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE
 
         tracker = AB3DMOT(AB3DMOTConfig(min_score=DEFAULT_TRACKING_MIN_SCORE))
+        model.reset()
 
         def step(frame) -> None:
             tracker.step(model.detect(frame), frame.vehicle.T_world_from_lidar)
@@ -144,7 +149,8 @@ def _measure_child(entry: ModelEntry, checkpoint: str, frames: list, threads: in
     """In a fresh process: peak RSS growth (MiB) from after the imports through load + inference."""
     import torch
 
-    import letvic.baselines.pipeline  # noqa: F401 - imported before the baseline: its size is not the model's
+    import letvic.baselines.letvic_detector  # noqa: F401 - imported before the baseline: its size is not the model's
+    import letvic.baselines.pipeline  # noqa: F401
     import letvic.engine.trainer  # noqa: F401
     from letvic.suite.tracking import load_runner
 
@@ -280,6 +286,8 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
         / max(1, sum(f.infrastructure is not None for f in sample))
     if entry.kind is ModelKind.POINTPILLARS:
         _pointpillars_cost(entry, model, sample, row)
+    elif entry.kind is ModelKind.LETVIC_AB3DMOT:
+        _letvic_cost(model.model, sample, row)  # the wrapped LET-VIC: its MACs and what it is sent
     else:
         _letvic_cost(model, sample, row)
     measured = measure_frames(entry, checkpoint, get_model, sample, device)

@@ -3,7 +3,9 @@
 Checkpoints are ``<assets>/<name>.safetensors`` with ``name`` = ``<model>_<preset>[_<variant>]``:
 
 - latency suite (Table I): ``letvic_small``, ``letv_small``, ``pointpillars_small_{vehicle,early,
-  intermediate,late}`` (PointPillars + AB3DMOT per fusion mode);
+  intermediate,late}`` (PointPillars + AB3DMOT per fusion mode), and the diagnostic row
+  ``letvic_small_ab3dmot`` ("LET-VIC detections + AB3DMOT": ``letvic_small``'s checkpoint, its own
+  detections tracked by AB3DMOT - no checkpoint of its own, ``ModelEntry.weights_of``);
 - CEC suite (Table III): ``letvic_small_cec_{none,global,per_query,predicted}`` (``model.encoder.cec``);
 - sparse suite (Table II): ``letvic_small_sparse``, ``letv_small_sparse``, trained on the ``sparse``
   preset's train split (the paper trains separately on V2X-Sim).
@@ -19,6 +21,8 @@ from letvic.suite.config import ASSETS, DataKind, ModelEntry, ModelKind, Suite
 CEC_MODES: tuple[str, ...] = ("none", "global", "per_query", "predicted")
 FUSION_MODES: tuple[str, ...] = ("vehicle", "early", "intermediate", "late")
 _LETV = ("model.use_infrastructure=false",)
+#: display name of the diagnostic row: LET-VIC's own detections tracked by AB3DMOT (Table I)
+LETVIC_AB3DMOT_DISPLAY = "LET-VIC detections + AB3DMOT"
 
 
 def model_entries(preset: str = "small", assets: Path = ASSETS) -> list[ModelEntry]:
@@ -36,6 +40,8 @@ def model_entries(preset: str = "small", assets: Path = ASSETS) -> list[ModelEnt
         name = f"pointpillars_{preset}_{mode}"
         entries.append(ModelEntry(name, f"PointPillars ({mode}) + AB3DMOT", ModelKind.POINTPILLARS, Suite.LATENCY,
                                   ckpt(name), preset, fusion=mode))
+    entries.append(ModelEntry(f"letvic_{preset}_ab3dmot", LETVIC_AB3DMOT_DISPLAY, ModelKind.LETVIC_AB3DMOT,
+                              Suite.LATENCY, ckpt(f"letvic_{preset}"), preset, weights_of=f"letvic_{preset}"))
     for mode in CEC_MODES:
         name = f"letvic_{preset}_cec_{mode}"
         entries.append(ModelEntry(name, f"LET-VIC (CEC {mode})", ModelKind.LETVIC, Suite.CEC, ckpt(name), preset,

@@ -28,7 +28,7 @@ from letvic.data.precision import fixed_tree
 from letvic.engine.hardware import hardware_name
 from letvic.errors import LetvicError
 from letvic.suite.cache import StageLog
-from letvic.suite.config import DataKind, ModelEntry, Suite, SuiteConfig
+from letvic.suite.config import DataKind, ModelEntry, ModelKind, Suite, SuiteConfig
 from letvic.suite.cost import cost_stage
 from letvic.suite.datasets import SuiteDataset, prepare_datasets
 from letvic.suite.evaluation import GroundTruthCache, evaluate_stage
@@ -74,7 +74,10 @@ def uses_infrastructure(entry: ModelEntry) -> bool:
 
 
 def panel_title(entry: ModelEntry) -> str:
-    """A short panel title (the panel adds frame id and counts): "PP+AB3DMOT early" for PointPillars."""
+    """A short panel title (the panel adds frame id and counts): "PP+AB3DMOT early" for PointPillars,
+    "LET-VIC det+AB3DMOT" for LET-VIC's detections tracked by AB3DMOT."""
+    if entry.kind is ModelKind.LETVIC_AB3DMOT:
+        return "LET-VIC det+AB3DMOT"
     return f"PP+AB3DMOT {entry.fusion}" if entry.fusion else entry.display
 
 

@@ -1,7 +1,10 @@
 """Markdown tables of the suite (results.md): Table I (latency), III (CEC), II (sparse), the margins
 against the paper's, cost, checkpoints.
 
-Rows without metrics keep their place and say why ("not available (run with --train)"). In the CEC
+Rows without metrics keep their place and say why ("not available (run with --train)"). Table I's
+diagnostic row "LET-VIC detections + AB3DMOT" (LET-VIC's detections, AB3DMOT's association) gets a
+note under the table and its own margin against LET-VIC; it is not a tracking-by-detection baseline
+(the "best tracking-by-detection" margin takes the PointPillars rows only). In the CEC
 table, "recovered" is :func:`letvic.suite.rows.recovered_share` with ``none`` = the CEC-none model on
 the data with calibration error and ``upper`` = the same model on the same scenes without error, at
 the same latency.
@@ -13,10 +16,17 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from letvic.suite import paper
+from letvic.suite.models import LETVIC_AB3DMOT_DISPLAY
 from letvic.suite.paper import Margin
 from letvic.suite.rows import CostRow, ResultRow, find_row, recovered_share
 
 CEC_NONE = "none"
+#: under Table I when its diagnostic row is there: what the row is and how to read it
+LETVIC_AB3DMOT_NOTE = (
+    f"{LETVIC_AB3DMOT_DISPLAY}: LET-VIC's own per-frame detections (the boxes of its detection file, so its mAP is "
+    "LET-VIC's) tracked by AB3DMOT instead of by LET-VIC's query life cycle - a diagnostic, not a baseline. Its "
+    "AMOTA / AMOTP against LET-VIC's is what end-to-end association adds on the same detections; against "
+    "PointPillars + AB3DMOT, what LET-VIC's detections add under the same tracker.")
 
 
 def fmt(value, digits: int = 3) -> str:
@@ -147,8 +157,9 @@ def _pair(ours: Margin | None, reported: Margin | None, name: str, digits: int) 
 
 def margin_table(rows: list[ResultRow], latencies: Sequence[int]) -> list[str]:
     """The paper's comparisons at each latency, ours beside the paper's (:mod:`letvic.suite.paper`):
-    LET-VIC - LET-V, LET-VIC - the best PointPillars + AB3DMOT row (per metric), CEC global - none, and
-    the sparse suite's LET-VIC - LET-V. Rows are found by suite and display name; missing ones give "-"."""
+    LET-VIC - LET-V, LET-VIC - the best PointPillars + AB3DMOT row (per metric), LET-VIC - LET-VIC
+    detections + AB3DMOT (ours only: the paper has no such row), CEC global - none, and the sparse
+    suite's LET-VIC - LET-V. Rows are found by suite and display name; missing ones give "-"."""
     def at(suite, display, dataset, ms):
         return next((r for r in rows if r.suite == suite and r.display == display and r.dataset == dataset
                      and r.latency_ms == ms), None)
@@ -160,6 +171,9 @@ def margin_table(rows: list[ResultRow], latencies: Sequence[int]) -> list[str]:
          lambda ms: margin(at("latency", "LET-VIC", "main", ms), best_of(
              [r for r in rows if r.suite == "latency" and r.dataset == "main" and r.latency_ms == ms
               and r.display.startswith("PointPillars")]))),
+        # not in the paper: its association against AB3DMOT's on the same detections (mAP margin 0)
+        (f"LET-VIC - {LETVIC_AB3DMOT_DISPLAY}", {},
+         lambda ms: margin(at("latency", "LET-VIC", "main", ms), at("latency", LETVIC_AB3DMOT_DISPLAY, "main", ms))),
         ("CEC global - CEC none", paper.CEC_OVER_NONE,
          lambda ms: margin(at("cec", "LET-VIC (CEC global)", "main", ms), at("cec", "LET-VIC (CEC none)", "main", ms))),
         ("sparse: LET-VIC - LET-V", paper.SPARSE_LETVIC_OVER_LETV,
@@ -222,6 +236,8 @@ def render_markdown(rows: list[ResultRow], costs: list[CostRow], checkpoints: di
         else:
             dataset = "sparse" if suite == "sparse" else "main"
             lines += summary_table(rs, latencies, dataset) + [""] + detail_table(rs, dataset)
+            if any(r.display == LETVIC_AB3DMOT_DISPLAY for r in rs):
+                lines += ["", LETVIC_AB3DMOT_NOTE]
         if suite in plots:
             lines += ["", f"![{suite} metrics vs latency]({rel(plots[suite])})"]
     margins = margin_table(rows, latencies)

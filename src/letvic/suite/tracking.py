@@ -1,12 +1,15 @@
 """Track stage: one model x dataset x latency -> tracking and detection results files (cached).
 
-LET-VIC / LET-V run through :func:`letvic.engine.inference.track_dataset`; PointPillars through
-:func:`letvic.baselines.pipeline.detect_and_track` (AB3DMOT, default tracker config), imported here
-lazily. The output folder ``out/track/<dataset>/<model>/<latency>ms/`` holds ``tracking.json``,
-``detection.json`` (nuScenes results files, world frame), ``run.json`` (frames, vehicle-only
-frames, ms per frame) and the stage key (checkpoint sha256, dataset key, split, latency, device).
-A model whose weights another model of the suite already ran there (the same key) gets a copy of
-that run instead of a second one.
+LET-VIC / LET-V run through :func:`letvic.engine.inference.track_dataset`; PointPillars, and
+"LET-VIC detections + AB3DMOT" (:class:`letvic.baselines.letvic_detector.LETVICDetector` around a
+LET-VIC checkpoint), through :func:`letvic.baselines.pipeline.detect_and_track` (AB3DMOT, default
+tracker config), imported here lazily. The output folder ``out/track/<dataset>/<model>/<latency>ms/``
+holds ``tracking.json``, ``detection.json`` (nuScenes results files, world frame), ``run.json``
+(frames, vehicle-only frames, ms per frame) and the stage key (checkpoint sha256, dataset key,
+split, latency, device; and ``tracker="ab3dmot"`` for a LET-VIC checkpoint tracked by AB3DMOT,
+which runs ``letvic_small``'s weights differently - the other kinds' keys are unchanged). A model
+whose weights another model of the suite already ran there (the same key) gets a copy of that run
+instead of a second one.
 """
 
 from __future__ import annotations
@@ -49,19 +52,32 @@ def track_folder(out: Path, dataset: SuiteDataset, entry: ModelEntry, latency_ms
 
 
 def load_runner(entry: ModelEntry, path: Path, device) -> object:
-    """The model behind a checkpoint: a LETVIC, or a PointPillars detector."""
+    """The model behind a checkpoint: a LETVIC, a PointPillars detector, or (``LETVIC_AB3DMOT``) a
+    LETVIC wrapped as a per-frame detector (:class:`~letvic.baselines.letvic_detector.LETVICDetector`)."""
     if entry.kind is ModelKind.POINTPILLARS:
         from letvic.baselines.pipeline import load_detector
 
         return load_detector(path, device)
     from letvic.engine.trainer import load_model
 
+    if entry.kind is ModelKind.LETVIC_AB3DMOT:
+        from letvic.baselines.letvic_detector import LETVICDetector
+
+        return LETVICDetector(load_model(path, device)).eval()
     return load_model(path, device)
+
+
+def track_key_parts(entry: ModelEntry) -> dict[str, str]:
+    """Stage-key parts beyond the weights, data, split, latency and device: ``tracker="ab3dmot"`` for
+    a LET-VIC checkpoint tracked by AB3DMOT (its weights are ``letvic_small``'s, so without it the
+    key would be LET-VIC's own and the run a copy of it); nothing for the other kinds (their keys,
+    and caches, stay as they were)."""
+    return {"tracker": "ab3dmot"} if entry.kind is ModelKind.LETVIC_AB3DMOT else {}
 
 
 def run_model(entry: ModelEntry, model, dataset, progress: bool):
     """An :class:`~letvic.engine.inference.InferenceRun` of ``model`` over an ``SPDDataset``."""
-    if entry.kind is ModelKind.POINTPILLARS:
+    if entry.kind.tracked_by_ab3dmot:
         from letvic.baselines.pipeline import detect_and_track
 
         return detect_and_track(model, dataset, tracker=None, progress=progress)
@@ -88,8 +104,9 @@ def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[
     loads no weights).
     """
     folder = track_folder(out, dataset, entry, latency_ms)
+    extra = track_key_parts(entry)
     key = stage_key("track", TRACK_VERSION, checkpoint=checkpoint_sha256, data=dataset.key, split=split,
-                    latency_ms=int(latency_ms), device=device)
+                    latency_ms=int(latency_ms), device=device, **extra)
     what = f"{entry.name} on {dataset.kind.value} @ {latency_ms} ms"
     tracking, detection, run_file = folder / "tracking.json", folder / "detection.json", folder / "run.json"
     if is_fresh(folder, "track", key) and tracking.is_file() and detection.is_file() and run_file.is_file():
@@ -110,7 +127,7 @@ def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[
         run_file.write_text(json.dumps({"frames": run.frames, "vehicle_only_frames": run.vehicle_only_frames,
                                         "ms_per_frame": run.ms_per_frame, "seconds": run.seconds}, indent=2))
         mark_done(folder, "track", key, checkpoint=checkpoint_sha256, data=str(dataset.root), split=split,
-                  latency_ms=latency_ms, device=device)
+                  latency_ms=latency_ms, device=device, **extra)
         log.ran("track", what, start)
     info = json.loads(run_file.read_text())
     return TrackOutput(folder, key, tracking, detection, int(info["frames"]), int(info["vehicle_only_frames"]),

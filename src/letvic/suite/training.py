@@ -7,6 +7,10 @@ with :func:`letvic.engine.trainer.train` under the per-model time budget into ``
 (run with --train)" - a row in the tables, never a crash. The trained checkpoint is not copied into
 the package: copy ``final.safetensors`` to ``<assets>/<name>.safetensors`` to ship it.
 
+An entry that runs another entry's weights (``ModelEntry.weights_of``: ``letvic_small_ab3dmot``
+runs ``letvic_small``'s) resolves to that entry's checkpoint and run folder (``<name>`` above is
+``entry.train_name``): ``--train`` trains the weights once, whichever of the two asks first.
+
 What produced a checkpoint (steps, budget, training time, hardware) is read from its metadata (the
 trainer's ``training`` record) and reported with every row.
 """
@@ -19,7 +23,7 @@ from pathlib import Path
 
 from letvic.errors import LetvicError
 from letvic.suite.cache import StageLog, file_sha256
-from letvic.suite.config import DataKind, ModelEntry, ModelKind, SuiteConfig
+from letvic.suite.config import DataKind, ModelEntry, SuiteConfig
 from letvic.suite.datasets import SuiteDataset
 
 NOT_AVAILABLE = "not available (run with --train)"
@@ -86,25 +90,26 @@ def _info(path: Path, source: str) -> CheckpointInfo:
 
 
 def pipeline_missing() -> str:
-    """"" when the PointPillars pipeline (``letvic.baselines.pipeline``) imports, else the reason."""
+    """"" when the tracking-by-detection pipeline (``letvic.baselines.pipeline``) imports, else the reason."""
     try:
         from letvic.baselines.pipeline import detect_and_track, load_detector  # noqa: F401
     except ImportError as exc:
-        return f"not available (PointPillars pipeline missing: {exc})"
+        return f"not available (tracking-by-detection pipeline missing: {exc})"
     return ""
 
 
 def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataKind, SuiteDataset],
                        log: StageLog) -> CheckpointInfo:
     """The checkpoint of ``entry`` (see the module docstring); trains it when ``cfg.train`` asks."""
-    if entry.kind is ModelKind.POINTPILLARS and (why := pipeline_missing()):
+    if entry.kind.tracked_by_ab3dmot and (why := pipeline_missing()):
         return CheckpointInfo(None, status=why)
     if entry.checkpoint.is_file():
         return _info(entry.checkpoint, "shipped")
-    run_dir = cfg.out / "train" / entry.name
+    name = entry.train_name  # the weights' own name: another entry's when it shares them
+    run_dir = cfg.out / "train" / name
     final = run_dir / "final.safetensors"
     if final.is_file():
-        log.cached("train", entry.name)
+        log.cached("train", name if name == entry.name else f"{name} (for {entry.name})")
         return _info(final, "trained")
     if not cfg.train:
         return CheckpointInfo(None, status=NOT_AVAILABLE)
@@ -123,9 +128,9 @@ def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataK
     try:
         result = train(data.root, run_dir, tcfg, resume=resume, progress=cfg.progress)
     except LetvicError as exc:
-        log.ran("train", f"{entry.name} failed: {exc}", start)
+        log.ran("train", f"{name} failed: {exc}", start)
         return CheckpointInfo(None, status=f"not available (training failed: {exc})")
-    log.ran("train", f"{entry.name} ({'resumed, ' if resume else ''}{result.steps} steps)", start)
+    log.ran("train", f"{name} ({'resumed, ' if resume else ''}{result.steps} steps)", start)
     if not result.final_weights.is_file():
         return CheckpointInfo(None, status=f"not available (training stopped at step {result.steps}; "
                                             "re-run with --train to resume)")
