@@ -71,19 +71,27 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
 def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True,
                   min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
                   max_detections: int = DEFAULT_MAX_DETECTIONS,
-                  max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample) -> InferenceRun:
+                  max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample,
+                  sequences: list[str] | None = None) -> InferenceRun:
     """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence.
 
     A results file may hold at most ``max_tracks`` boxes per frame (the protocol's limit): a frame
     reporting more keeps its best-scoring tracks (the others stay alive in the model's state).
+    ``sequences``: only these sequence ids of the dataset (None: all; an unknown id is a ConfigError).
     """
     model.eval()
     lifecycle = Lifecycle(model.cfg.tracking)
     classes = model.cfg.classes
     run = InferenceRun()
-    total = len(dataset)
+    chosen = dataset.sequences()
+    if sequences is not None:
+        unknown = sorted(set(sequences) - set(chosen))
+        if unknown:
+            raise ConfigError(f"sequences {unknown} are not in the dataset (it has {sorted(chosen)})")
+        chosen = {s: chosen[s] for s in sequences}
+    total = sum(len(v) for v in chosen.values())
     bar = tqdm(total=total, desc="track", unit="frame", disable=not progress, dynamic_ncols=True)
-    for indices in dataset.sequences().values():
+    for indices in chosen.values():
         state = model.initial_state()
         for index in indices:
             frame = dataset[index]
