@@ -58,7 +58,7 @@ class PhaseTimer:
         module.register_forward_hook(lambda *_: self.stop(name))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="SPD root (its train split)")
     ap.add_argument("--preset", default="small")
@@ -71,7 +71,9 @@ def main() -> None:
     ap.add_argument("--profile-steps", type=int, default=3, help="steps under torch.profiler, after the timed ones")
     ap.add_argument("--top", type=int, default=15)
     ap.add_argument("--json", action="store_true", help="print the phases as JSON")
-    args = ap.parse_args()
+    ap.add_argument("--compile", action="store_true",
+                    help="torch.compile the BEV encoder and the decoder (inductor; the compile time is in the warm-up)")
+    args = ap.parse_args(argv)
 
     torch.set_num_threads(args.threads)
     cfg = TrainConfig.for_preset(args.preset, [f"clips.length={args.clip_length}", *args.overrides])
@@ -79,6 +81,9 @@ def main() -> None:
     model = LETVIC(cfg.model)
     forward = ClipForward(model)
     set_train_mode(model, cfg)  # freeze_backbone=true keeps the pillar nets and SECOND fixed
+    if args.compile:
+        model.encoder = torch.compile(model.encoder, dynamic=True)
+        model.decoder = torch.compile(model.decoder, dynamic=True)
     optimizer = build_optimizer(model.named_parameters(), cfg.optim)
     dataset = ClipDataset(Path(args.data), cfg.train_split, cfg.clips, seed=cfg.seed)
     timer = PhaseTimer()

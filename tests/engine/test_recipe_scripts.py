@@ -1,0 +1,49 @@
+"""The scripts behind docs/training.md's recipe and throughput tables, on the fixture with a tiny model."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from letvic.engine.checkpoint import save_weights
+from letvic.models.config import tiny
+from letvic.models.letvic import LETVIC
+from letvic.overrides import to_dict
+
+ROOT = Path(__file__).resolve().parents[2]
+FIXTURE = ROOT / "tests" / "fixtures" / "spd_mini"
+
+
+def _checkpoint(path: Path) -> Path:
+    model = LETVIC(tiny())
+    save_weights(path, model.state_dict(), {"model": to_dict(model.cfg)})
+    return path
+
+
+def test_profile_train_prints_every_phase(capsys, load_script):
+    script = load_script("benchmarks/profile_train.py")
+    script.main(["--data", str(FIXTURE), "--preset", "tiny", "--steps", "2", "--warmup", "1", "--profile-steps", "1",
+                 "--clip-length", "2", "--json", "--set", "num_workers=0"])
+    out = capsys.readouterr().out
+    result = json.loads(out[: out.index("\n}") + 2])
+    phases = result["ms_per_step"]
+    assert {"data loading", "vehicle_pillars", "trunk", "encoder", "decoder", "backward", "optimiser step",
+            "assignment + loss"} <= set(phases)
+    assert all(v >= 0 for v in phases.values()) and result["frames_per_s"] > 0
+    assert "grid_sampler" in out  # the operator table follows
+
+
+def test_eval_checkpoints_and_tune_lifecycle(tmp_path, capsys, load_script):
+    ckpt = _checkpoint(tmp_path / "m.safetensors")
+    ev = load_script("benchmarks/eval_checkpoints.py")
+    assert ev.main([str(ckpt), "--data", str(FIXTURE), "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(line) >= {"mAP", "AMOTA", "car", "AP", "ms_per_frame"} and "0.5" in line["car"]["AP_by_threshold"]
+    assert ev.main([str(tmp_path / "missing.safetensors"), "--data", str(FIXTURE)]) == 1
+    assert "missing.safetensors" in capsys.readouterr().err
+
+    tune = load_script("benchmarks/tune_lifecycle.py")
+    assert tune.main([str(ckpt), "--data", str(FIXTURE), "--birth", "0.3,0.5", "--write",
+                      str(tmp_path / "tuned.safetensors")]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n| 0.") == 2 and (tmp_path / "tuned.safetensors").is_file()
