@@ -3,6 +3,7 @@
 import math
 from dataclasses import replace
 
+import pytest
 import torch
 
 from letvic.geometry.bev_grid import BEVGrid
@@ -191,10 +192,36 @@ def test_heatmap_score_multiplies_detect_query_scores_only_at_inference():
 
 
 def test_heatmap_options_need_heatmap_queries():
-    import pytest
-
     from letvic.errors import ConfigError
 
     base = tiny()
     with pytest.raises(ConfigError, match="query_init=bev_heatmap"):
         replace(base, decoder=replace(base.decoder, heatmap_offset=True))
+
+
+def test_fine_bev_heatmap_and_decoder_read_the_vehicle_level_resolution():
+    from letvic.errors import ConfigError
+
+    base = tiny()  # a 16 x 16 BEV (6.4 m cells) under the vehicle's 32 x 32 finest level (3.2 m)
+    cfg = replace(base, encoder=replace(base.encoder, bev_shape=(16, 16)),
+                  decoder=replace(base.decoder, query_init=QueryInit.BEV_HEATMAP, fine_bev=True, heatmap_offset=True))
+    torch.manual_seed(0)
+    model = LETVIC(cfg)
+    matcher = ClipMatcher(cfg.loss, cfg.num_classes, cfg.encoder)
+    matcher.start_clip()
+    out = model.step(_frame(), model.initial_state(), matcher)
+    # the vehicle's finest FPN level: canvas / first stride
+    g = cfg.vehicle_pillars.grid
+    fine = (g.height // cfg.trunk.stage_strides[0], g.width // cfg.trunk.stage_strides[0])
+    loss = matcher.clip_loss()
+    assert loss.heatmap > 0 and loss.offset > 0
+    assert out.bev.shape[1] == cfg.encoder.bev_shape[0] * cfg.encoder.bev_shape[1]  # TSA keeps the coarse BEV
+    sides = model.side_features(model.prepare(_frame(), model.initial_state()))
+    bev = model.encode_bev(model.prepare(_frame(), model.initial_state()), model.initial_state(), sides)
+    dec_map, shape = model.decoder_map(bev, sides)
+    assert shape == fine == (32, 32) and dec_map.shape == (1, 32 * 32, cfg.encoder.embed_dims)
+    loss.total.backward()
+    assert model.fine_bev.proj.weight.grad.abs().sum() > 0
+    # a vehicle range other than the BEV's is refused
+    with pytest.raises(ConfigError, match="fine_bev"):
+        replace(cfg, encoder=replace(cfg.encoder, bev_range=(-40.0, -40.0, -5.0, 40.0, 40.0, 3.0)))

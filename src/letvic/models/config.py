@@ -163,6 +163,9 @@ class DecoderConfig:
             centre + that offset instead of the cell centre.
         heatmap_score: with BEV-heatmap queries, a detect query's class probabilities are multiplied by
             its cell's heatmap probabilities (TransFusion's final score; inference and ranking only).
+        fine_bev: the heatmap and the decoder read the cooperative BEV upsampled to the vehicle side's
+            finest FPN level plus a projection of that level (:mod:`letvic.models.fine_bev`) instead of
+            the BEV itself; needs the vehicle pillar range to equal the BEV range in x, y.
         num_queries ... memory_bank_len: transformer sizes and the track memory bank.
     """
 
@@ -170,6 +173,7 @@ class DecoderConfig:
     refinement: CenterRefinement = CenterRefinement.INVERSE_SIGMOID
     heatmap_offset: bool = False
     heatmap_score: bool = False
+    fine_bev: bool = False
     num_queries: int = 900
     num_layers: int = 6
     num_heads: int = 8
@@ -266,6 +270,11 @@ class ModelConfig:
         if (self.decoder.heatmap_offset or self.decoder.heatmap_score) and \
                 self.decoder.query_init is not QueryInit.BEV_HEATMAP:
             raise ConfigError("decoder.heatmap_offset / decoder.heatmap_score need decoder.query_init=bev_heatmap")
+        if self.decoder.fine_bev:
+            veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
+            if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):
+                raise ConfigError(f"decoder.fine_bev needs vehicle_pillars.point_cloud_range {veh} to cover the "
+                                  f"encoder's bev_range {bev} in x, y")
 
     @property
     def num_classes(self) -> int:

@@ -252,7 +252,7 @@ class ClipMatcher:
             if self.encoder is None:
                 raise ValueError("the model's detect queries come from the BEV heatmap: construct ClipMatcher "
                                  "with encoder=model.cfg.encoder")
-            grid, shape = self.encoder.grid, self.encoder.bev_shape
+            grid, shape = self.encoder.grid, candidates.heatmap_shape or self.encoder.bev_shape
             centres = heatmap_targets(gt.boxes.float(), gt.labels, grid, shape, self.num_classes,
                                       cfg.heatmap_min_radius)
             heatmap = cfg.heatmap_weight * gaussian_focal_loss(candidates.heatmap_logits, centres) / num

@@ -26,6 +26,7 @@ from letvic.models.box_coder import decode, tensor_to_boxes
 from letvic.models.config import ModelConfig, QueryInit
 from letvic.models.decoder import TrackDecoder, normalized_to_metric
 from letvic.models.duplicates import suppress_duplicates
+from letvic.models.fine_bev import FineBEV
 from letvic.models.heads import DetectionHeads
 from letvic.models.heatmap import BEVHeatmapQueries, HeatmapQueries
 from letvic.models.inputs import GroundTruth, ModelInputs, prepare_inputs
@@ -129,6 +130,7 @@ class LETVIC(nn.Module):
         else:
             self.heatmap_queries = BEVHeatmapQueries(c, cfg.num_classes, cfg.decoder.num_queries,
                                                      offset=cfg.decoder.heatmap_offset)
+        self.fine_bev = FineBEV(c) if cfg.decoder.fine_bev else None
         self.decoder = TrackDecoder(cfg.decoder, c, self.grid)
         self.heads = DetectionHeads(c, cfg.num_classes, cfg.decoder.num_layers)
         self.query_interaction = QueryInteraction(c, cfg.decoder, cfg.tracking)
@@ -176,20 +178,31 @@ class LETVIC(nn.Module):
                 SideFeatures(inf_levels, self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
                              inputs.infrastructure_time_offset_s)]
 
-    def encode_bev(self, inputs: ModelInputs, state: TrackState) -> Tensor:
-        """(1, H * W, C) BEV of this frame; the previous BEV (detached) is used when the state has one."""
+    def encode_bev(self, inputs: ModelInputs, state: TrackState,
+                   sides: list[SideFeatures] | None = None) -> Tensor:
+        """(1, H * W, C) BEV of this frame; the previous BEV (detached) is used when the state has one.
+        ``sides``: this frame's :meth:`side_features` when already computed."""
         use_prev = state.bev is not None and inputs.T_prev_from_curr is not None and (
             self.training or self.cfg.encoder.use_prev_bev_at_inference)
         prev = state.bev.detach() if use_prev else None
         T_prev = inputs.T_prev_from_curr if use_prev else None
-        return self.encoder(self.side_features(inputs), prev, T_prev)
+        return self.encoder(sides if sides is not None else self.side_features(inputs), prev, T_prev)
 
-    def _queries(self, state: TrackState, bev: Tensor) -> tuple[Tensor, Tensor, Tensor, HeatmapQueries | None]:
+    def decoder_map(self, bev: Tensor, sides: list[SideFeatures]) -> tuple[Tensor, tuple[int, int]]:
+        """The map the heatmap and the decoder read, and its (rows, cols): the BEV, or with
+        ``decoder.fine_bev`` the fine map of :mod:`letvic.models.fine_bev`."""
+        if self.fine_bev is None:
+            return bev, self.cfg.encoder.bev_shape
+        level = sides[0].levels[0]  # the vehicle's finest FPN level, (1, C, h, w) on the BEV's range
+        return self.fine_bev(bev, self.cfg.encoder.bev_shape, level), tuple(level.shape[-2:])
+
+    def _queries(self, state: TrackState, bev: Tensor,
+                 bev_shape: tuple[int, int]) -> tuple[Tensor, Tensor, Tensor, HeatmapQueries | None]:
         """content, pos (1, N, C) and references (1, N, 3) of [tracks..., detect queries...], and the
-        :class:`HeatmapQueries` when the detect queries come from the BEV heatmap (else None)."""
+        :class:`HeatmapQueries` when the detect queries come from the heatmap of ``bev`` (else None)."""
         heatmap = None
         if self.heatmap_queries is not None:
-            heatmap = self.heatmap_queries(bev, self.cfg.encoder.bev_shape)
+            heatmap = self.heatmap_queries(bev, bev_shape)
             content_d, pos_d, ref_d = heatmap.content, heatmap.pos, heatmap.reference
         else:
             c = self.cfg.encoder.embed_dims
@@ -218,10 +231,11 @@ class LETVIC(nn.Module):
         state = advance_tracks(state, inputs.dt, inputs.T_curr_from_prev, self.grid)
         n_track = len(state)
         with self._autocast():
-            bev = self.encode_bev(inputs, state)
-            content, pos, ref, heatmap = self._queries(state, bev)
-            bev_shape = self.cfg.encoder.bev_shape
-            dec = self.decoder(content, pos, ref, bev, bev_shape, self.heads)
+            sides = self.side_features(inputs)
+            bev = self.encode_bev(inputs, state, sides)
+            dec_map, dec_shape = self.decoder_map(bev, sides)
+            content, pos, ref, heatmap = self._queries(state, dec_map, dec_shape)
+            dec = self.decoder(content, pos, ref, dec_map, dec_shape, self.heads)
         logits = dec.class_logits[:, 0].float()
         codes = dec.box_codes[:, 0].float()
         n = logits.shape[1]
@@ -242,6 +256,7 @@ class LETVIC(nn.Module):
                                      heatmap_logits=None if heatmap is None else heatmap.logits.float(),
                                      heatmap_offsets=None if heatmap is None or heatmap.offsets is None
                                      else heatmap.offsets.float(),
+                                     heatmap_shape=None if heatmap is None else dec_shape,
                                      anchor_xy=None if heatmap is None else
                                      normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2])
 

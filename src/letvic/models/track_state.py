@@ -135,6 +135,8 @@ class QueryCandidates:
             (``QueryInit.BEV_HEATMAP``), else None.
         heatmap_offsets: (H * W, 2) the heatmap's sub-cell centre offsets (cells) when it regresses them
             (``DecoderConfig.heatmap_offset``), else None.
+        heatmap_shape: (H, W) of the heatmap (the BEV's, or the fine map's with ``DecoderConfig.fine_bev``);
+            None: the BEV's.
         anchor_xy: (N, 2) metric (x, y) of each query's initial reference with BEV-heatmap queries
             (else None): the matcher's centre cost then uses it instead of the predicted centre, so the
             query born at an object's cell is the one assigned to it (a stable, anchor-like assignment).
@@ -151,6 +153,7 @@ class QueryCandidates:
     next_id: int
     heatmap_logits: Tensor | None = None
     heatmap_offsets: Tensor | None = None
+    heatmap_shape: tuple[int, int] | None = None
     anchor_xy: Tensor | None = None
 
     def __len__(self) -> int:
