@@ -25,10 +25,12 @@ VAL_EVERY=${VAL_EVERY:-2500}
 BACKBONE=${BACKBONE:-src/letvic/assets/models/pointpillars_small_vehicle.safetensors}
 source "$(dirname "${BASH_SOURCE[0]}")/train_run.sh"
 
-# the model options the A/Bs chose (both stages: stage 2 loads stage 1's weights into the same model)
-MODEL_KEYS=()
-# the tracking stage's label assignment
-TRACK_KEYS=()
+# the model options the A/Bs chose (both stages: stage 2 loads stage 1's weights into the same model):
+# heatmap and decoder on the fine map, sub-cell offsets, cell-unit refinement (round 3)
+MODEL_KEYS=(--set model.decoder.fine_bev=true --set model.decoder.heatmap_offset=true
+            --set model.decoder.refinement=cells)
+# the tracking stage's label assignment: tracked objects are detect-query positives before the last layer
+TRACK_KEYS=(--set model.loss.intermediate_tracked_positives=true)
 
 for model in "$@"; do
     case "$model" in

@@ -57,6 +57,9 @@ def test_both_models_get_the_same_two_stages(env):
     assert "init_backbone_from=src/letvic/assets/models/pointpillars_small_vehicle.safetensors" in det
     assert f"init_from={runs}/letvic_small_det/final.safetensors" in trk and "max_iters=5" in trk
     assert "use_infrastructure" not in det + trk
+    for key in ("fine_bev=true", "heatmap_offset=true", "refinement=cells"):  # the same model in both stages
+        assert key in det and key in trk
+    assert "intermediate_tracked_positives=true" in trk and "intermediate_tracked_positives" not in det
     # LET-V: the same commands but for the vehicle-only switch and the run names
     assert v_det.replace("letv_small", "letvic_small").replace(" --set model.use_infrastructure=false", "") == det
     assert v_trk.replace("letv_small", "letvic_small").replace(" --set model.use_infrastructure=false", "") == trk
