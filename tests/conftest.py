@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import stat
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -76,3 +77,18 @@ def _load_script(relative: str) -> ModuleType:
 def load_script():
     """``load_script("benchmarks/x.py")``: the script imported as a module."""
     return _load_script
+
+
+@pytest.fixture
+def stub_letvic(tmp_path):
+    """``stub_letvic(text)``: a stand-in ``letvic`` executable with the (bash) source ``text`` first on PATH;
+    returns the environment for the script under test, whose ``CALLS`` names a file the stand-in may
+    append its arguments to (tests of the benchmark shell scripts)."""
+    def make(text: str) -> dict[str, str]:
+        bin_dir = tmp_path / "bin"
+        bin_dir.mkdir(exist_ok=True)
+        stub = bin_dir / "letvic"
+        stub.write_text(text)
+        stub.chmod(stub.stat().st_mode | stat.S_IEXEC)
+        return dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", CALLS=str(tmp_path / "calls.txt"))
+    return make

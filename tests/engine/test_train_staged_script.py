@@ -4,9 +4,7 @@ stage is skipped, a started one resumed, and an unknown model is refused."""
 
 from __future__ import annotations
 
-import os
 import shutil
-import stat
 import subprocess
 from pathlib import Path
 
@@ -30,14 +28,8 @@ pytestmark = pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash
 
 
 @pytest.fixture
-def env(tmp_path: Path) -> dict[str, str]:
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    stub = bin_dir / "letvic"
-    stub.write_text(STUB)
-    stub.chmod(stub.stat().st_mode | stat.S_IEXEC)
-    return dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", CALLS=str(tmp_path / "calls.txt"),
-                RUNS=str(tmp_path / "runs"), DATA="/data", DET_STEPS="7", TRK_STEPS="5")
+def env(tmp_path: Path, stub_letvic) -> dict[str, str]:
+    return dict(stub_letvic(STUB), RUNS=str(tmp_path / "runs"), DATA="/data", DET_STEPS="7", TRK_STEPS="5")
 
 
 def _run(env, *args):

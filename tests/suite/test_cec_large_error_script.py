@@ -4,9 +4,7 @@ runs on the fine-tuned copies, and missing inputs stop it with a message."""
 
 from __future__ import annotations
 
-import os
 import shutil
-import stat
 import subprocess
 from pathlib import Path
 
@@ -30,19 +28,13 @@ pytestmark = pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash
 
 
 @pytest.fixture
-def env(tmp_path: Path) -> dict[str, str]:
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    stub = bin_dir / "letvic"
-    stub.write_text(STUB)
-    stub.chmod(stub.stat().st_mode | stat.S_IEXEC)
+def env(tmp_path: Path, stub_letvic) -> dict[str, str]:
     assets = tmp_path / "assets"
     assets.mkdir()
     for mode in ("none", "global", "predicted"):
         (assets / f"letvic_small_cec_{mode}.safetensors").write_text("shipped")
     (tmp_path / "clean").mkdir()
-    return dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", CALLS=str(tmp_path / "calls.txt"),
-                RUNS=str(tmp_path / "runs"), ASSETS=str(assets), BIGERR=str(tmp_path / "bigerr"),
+    return dict(stub_letvic(STUB), RUNS=str(tmp_path / "runs"), ASSETS=str(assets), BIGERR=str(tmp_path / "bigerr"),
                 CLEAN=str(tmp_path / "clean"), OUT=str(tmp_path / "out"))
 
 

@@ -4,9 +4,7 @@ lane starts, that a finished run is skipped, that an interrupted one is resumed.
 from __future__ import annotations
 
 import fcntl
-import os
 import shutil
-import stat
 import subprocess
 from pathlib import Path
 
@@ -27,16 +25,11 @@ if [[ -n "$out" ]]; then mkdir -p "$out" && touch "$out/final.safetensors"; fi
 """
 
 
-def _run(tmp_path: Path, *lanes: str) -> list[str]:
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir(exist_ok=True)
-    stub = bin_dir / "letvic"
-    stub.write_text(STUB)
-    stub.chmod(stub.stat().st_mode | stat.S_IEXEC)
-    calls = tmp_path / "calls.txt"
+def _run(tmp_path: Path, stub_letvic, *lanes: str) -> list[str]:
+    env = dict(stub_letvic(STUB), RUNS=str(tmp_path / "runs"), DATA=str(tmp_path / "bench"),
+               SPARSE_DATA=str(tmp_path / "sparse"))
+    calls = Path(env["CALLS"])
     calls.unlink(missing_ok=True)
-    env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", CALLS=str(calls), RUNS=str(tmp_path / "runs"),
-               DATA=str(tmp_path / "bench"), SPARSE_DATA=str(tmp_path / "sparse"))
     subprocess.run(["bash", str(SCRIPT), *lanes], env=env, check=True, capture_output=True, text=True)
     return calls.read_text().splitlines() if calls.is_file() else []
 
@@ -45,8 +38,8 @@ pytestmark = pytest.mark.skipif(shutil.which("bash") is None or shutil.which("fl
                                 reason="needs bash and flock")
 
 
-def test_two_stage_lane_sizes_both_stages_in_steps(tmp_path):
-    calls = _run(tmp_path, "cec-b")
+def test_two_stage_lane_sizes_both_stages_in_steps(tmp_path, stub_letvic):
+    calls = _run(tmp_path, stub_letvic, "cec-b")
     assert len(calls) == 2
     stage1, stage2 = calls
     runs = tmp_path / "runs"
@@ -58,16 +51,16 @@ def test_two_stage_lane_sizes_both_stages_in_steps(tmp_path):
     assert all("--set threads=1" in c and "--preset small" in c for c in calls)
 
 
-def test_letv_and_sparse_lanes(tmp_path):
-    calls = _run(tmp_path, "sparse-b")
+def test_letv_and_sparse_lanes(tmp_path, stub_letvic):
+    calls = _run(tmp_path, stub_letvic, "sparse-b")
     assert calls[0].startswith(f"simulate {tmp_path}/sparse --preset sparse")
     assert (tmp_path / "sparse" / ".done").is_file()
     assert all(f"--data {tmp_path}/sparse " in c and "model.use_infrastructure=false" in c for c in calls[1:])
     assert "max_iters=2527" in calls[1] and "max_iters=2195" in calls[2]
-    assert _run(tmp_path, "sparse-b") == []  # data present, both runs finished: nothing to do
+    assert _run(tmp_path, stub_letvic, "sparse-b") == []  # data present, both runs finished: nothing to do
 
 
-def test_finished_runs_are_skipped_and_interrupted_ones_resumed(tmp_path):
+def test_finished_runs_are_skipped_and_interrupted_ones_resumed(tmp_path, stub_letvic):
     runs = tmp_path / "runs"
     (runs / "pointpillars_small_early").mkdir(parents=True)
     (runs / "pointpillars_small_early" / "final.safetensors").touch()
@@ -75,27 +68,27 @@ def test_finished_runs_are_skipped_and_interrupted_ones_resumed(tmp_path):
     late.mkdir()
     (late / "config.json").write_text("{}")
     (late / "last.safetensors").touch()
-    calls = _run(tmp_path, "pointpillars-b")
+    calls = _run(tmp_path, stub_letvic, "pointpillars-b")
     assert calls == [f"train --data {tmp_path}/bench --out {late} --resume --no-progress"]
 
 
-def test_unknown_lane_is_refused(tmp_path):
+def test_unknown_lane_is_refused(tmp_path, stub_letvic):
     with pytest.raises(subprocess.CalledProcessError) as err:
-        _run(tmp_path, "cec")
+        _run(tmp_path, stub_letvic, "cec")
     assert "unknown lane cec" in err.value.stderr
 
 
-def test_a_model_another_lane_holds_is_skipped(tmp_path):
+def test_a_model_another_lane_holds_is_skipped(tmp_path, stub_letvic):
     runs = tmp_path / "runs"
     runs.mkdir()
     with open(runs / "letvic_small_cec_per_query.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # what flock(1) in the other lane takes
-        assert _run(tmp_path, "cec-b") == []
-    assert len(_run(tmp_path, "cec-b")) == 2  # lock released: this lane trains it
+        assert _run(tmp_path, stub_letvic, "cec-b") == []
+    assert len(_run(tmp_path, stub_letvic, "cec-b")) == 2  # lock released: this lane trains it
 
 
-def test_all_lane_trains_every_model_once(tmp_path):
-    calls = _run(tmp_path, "all")
+def test_all_lane_trains_every_model_once(tmp_path, stub_letvic):
+    calls = _run(tmp_path, stub_letvic, "all")
     outs = [c.split("--out ")[1].split()[0].rsplit("/", 1)[1] for c in calls if c.startswith("train")]
     assert len(outs) == len(set(outs)) == 4 + 2 * 7  # 4 PointPillars, 7 two-stage LET-VIC / LET-V models
     assert outs[:2] == ["letv_small", "letv_small_s2"]  # longest first
