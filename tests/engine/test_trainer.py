@@ -207,6 +207,9 @@ def test_init_backbone_from_a_pointpillars_checkpoint(tmp_path):
                                                f"init_backbone_from={det.final_weights}"]), progress=False)
     torch.testing.assert_close(run.model.state_dict()["trunk.backbone.stages.0.0.weight"],
                                pp["trunk.backbone.stages.0.0.weight"])
+    with pytest.raises(ConfigError, match="exclude each other"):
+        train(FIXTURE, tmp_path / "x", _cfg(["max_iters=1", f"init_from={run.final_weights}",
+                                             f"init_backbone_from={det.final_weights}"]), progress=False)
     # a checkpoint of another pillar width is refused with the tensor named
     wide = train(FIXTURE, tmp_path / "w", TrainConfig.for_pointpillars("tiny", "vehicle", [
         "num_workers=0", "val_split=", "max_iters=1", "pointpillars.vehicle_pillars.out_channels=8"]),

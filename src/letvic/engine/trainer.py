@@ -322,7 +322,10 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         except RuntimeError as exc:
             raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
         earlier = earlier_stages(init_metadata)
-    if cfg.init_backbone_from and not resume and not cfg.init_from:
+    if cfg.init_backbone_from and cfg.init_from:
+        raise ConfigError("init_from and init_backbone_from exclude each other: init_from already sets every "
+                          "weight, the pillar nets and trunk included")
+    if cfg.init_backbone_from and not resume:
         kept = load_backbone(model, cfg.init_backbone_from)
         if info.is_main and kept:
             print(f"init_backbone_from {cfg.init_backbone_from}: kept the initialisation of {', '.join(kept)}")
