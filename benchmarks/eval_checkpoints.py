@@ -4,7 +4,10 @@ mAP, AMOTA, AMOTP, IDS, and the car row that docs/training.md follows (AP, AP at
 ATE, AOE) plus every class's AP - the same numbers as ``letvic track`` + ``letvic evaluate``.
 
 Usage: python benchmarks/eval_checkpoints.py CKPT [CKPT ...] --data ROOT [--split val] [--latency-frames K]
-       [--threads 1] [--json]
+       [--threads 1] [--json] [--set tracking.KEY=VALUE ...]
+
+``--set`` changes the inference lifecycle (``TrackingConfig``) of every checkpoint, e.g.
+``--set tracking.refresh_radius=0.5``; other keys are refused (they would not match the weights).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import sys
 import torch
 
 from letvic.data.spd_reader import SPDDataset
-from letvic.engine.inference import track_dataset
+from letvic.engine.inference import track_dataset, with_tracking_overrides
 from letvic.engine.trainer import load_model
 from letvic.errors import LetvicError
 from letvic.eval.ground_truth import ground_truth_from_spd
@@ -24,9 +27,9 @@ from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_j
 from letvic.eval.results import results_from_predictions
 
 
-def figures(checkpoint: str, dataset: SPDDataset, gt) -> dict:
-    """The figures of one checkpoint (see the module docstring)."""
-    run = track_dataset(load_model(checkpoint), dataset, progress=False)
+def figures(checkpoint: str, dataset: SPDDataset, gt, overrides: list[str] | None = None) -> dict:
+    """The figures of one checkpoint (see the module docstring), its lifecycle changed by ``overrides``."""
+    run = track_dataset(with_tracking_overrides(load_model(checkpoint), overrides or []), dataset, progress=False)
     det = evaluate_detection(gt, results_from_predictions(run.detection, "detection"))
     trk = evaluate_tracking(gt, results_from_predictions(run.tracking, "tracking"))
     s = summary_json(det, trk)
@@ -48,13 +51,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--latency-frames", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="tracking.KEY=VALUE",
+                   help="inference lifecycle override (repeatable)")
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     try:
         dataset = SPDDataset(args.data, split=args.split, latency_frames=args.latency_frames)
         gt = ground_truth_from_spd(args.data, args.split)
         for ckpt in args.checkpoints:
-            f = figures(ckpt, dataset, gt)
+            f = figures(ckpt, dataset, gt, args.overrides)
             if args.json:
                 print(json.dumps(f), flush=True)
                 continue

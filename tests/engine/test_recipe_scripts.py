@@ -23,14 +23,14 @@ def _checkpoint(path: Path) -> Path:
 def test_profile_train_prints_every_phase(capsys, load_script):
     script = load_script("benchmarks/profile_train.py")
     script.main(["--data", str(FIXTURE), "--preset", "tiny", "--steps", "2", "--warmup", "1", "--profile-steps", "1",
-                 "--clip-length", "2", "--json", "--set", "num_workers=0"])
+                 "--clip-length", "2", "--json", "--set", "num_workers=0", "--top", "1000"])
     out = capsys.readouterr().out
     result = json.loads(out[: out.index("\n}") + 2])
     phases = result["ms_per_step"]
     assert {"data loading", "vehicle_pillars", "trunk", "encoder", "decoder", "backward", "optimiser step",
             "assignment + loss"} <= set(phases)
     assert all(v >= 0 for v in phases.values()) and result["frames_per_s"] > 0
-    assert "grid_sampler" in out  # the operator table follows
+    assert "grid_sampler" in out  # the operator table follows (every operator: a top-15 cut depends on timing)
 
 
 def test_eval_checkpoints_and_tune_lifecycle(tmp_path, capsys, load_script):

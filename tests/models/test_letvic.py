@@ -156,6 +156,39 @@ def test_inference_carries_tracks_ids_and_previous_bev(model):
     assert not torch.allclose(o2.bev, o2b.bev, atol=1e-6)
 
 
+class _RefreshFirstTrack:
+    """The lifecycle, then track 0 takes detect query ``source``'s box (as ``refresh_radius`` would)."""
+
+    def __init__(self, source: int) -> None:
+        self.lifecycle = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0))
+        self.source = source
+
+    def assign(self, candidates, gt):
+        a = self.lifecycle.assign(candidates, gt)
+        box_from = torch.arange(len(candidates))
+        box_from[0] = self.source
+        return replace(a, box_from=box_from)
+
+
+def test_a_refreshed_track_reports_and_carries_the_detect_query_box(model):
+    model.eval()
+    plain = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0))
+    with torch.no_grad():
+        o1 = model.step(_frame(0.0), model.initial_state(), plain)
+        t = len(o1.state)
+        o2 = model.step(_frame(0.1, seed=1), o1.state, plain)
+        source = t + 3  # a detect query
+        o2r = model.step(_frame(0.1, seed=1), o1.state, _RefreshFirstTrack(source))
+    assert torch.allclose(o2r.boxes[0], o2.boxes[source]) and not torch.allclose(o2.boxes[0], o2.boxes[source])
+    assert torch.allclose(o2r.boxes[1:], o2.boxes[1:])  # every other query reports its own box
+    kept = o2r.assignment.keep.nonzero().flatten().tolist()
+    row = kept.index(0)  # track 0's row in the next state
+    assert torch.allclose(o2r.state.boxes[row], o2.boxes[source])
+    assert torch.allclose(o2r.state.reference[0, row], o2.references[-1, source].clamp(1e-4, 1 - 1e-4))
+    assert o2r.state.ids[row] == o2.state.ids[row]  # the identity stays the track's
+    assert o2r.scores[0] == o2.scores[0]
+
+
 def test_bf16_autocast_runs(model):
     torch.manual_seed(0)
     m = LETVIC(model.cfg, bf16=True)

@@ -63,3 +63,66 @@ def test_duplicate_births_and_tracks_suppressed_when_enabled():
     a = Lifecycle(TrackingConfig(duplicate_radius=0.5)).assign(c)
     assert a.keep.tolist() == [True, False, True, False]  # the live track wins over the better birth
     assert a.ids.tolist() == [7, -1, 8, -1] and a.next_id == 10
+
+
+def _car_boxes(xs, ys=None):
+    boxes = torch.zeros(len(xs), 9)
+    boxes[:, 3], boxes[:, 4] = 4.5, 1.9  # sqrt(l w) = 2.92 m
+    boxes[:, 0] = torch.tensor(xs)
+    if ys is not None:
+        boxes[:, 1] = torch.tensor(ys)
+    return boxes
+
+
+def test_refresh_is_off_by_default():
+    c = _cands([0.5, 0.9], [True, False], [7, -1], [0, 0])
+    c.boxes = _car_boxes([0.0, 0.5])
+    assert Lifecycle(TrackingConfig()).assign(c).box_from is None
+
+
+def test_refresh_takes_nearest_detect_query_of_the_class_and_it_is_not_born():
+    # track 0 at x=0; detect queries at 0.6 (nearest), 1.0 (further), 0.3 (other class), 20 (far away)
+    c = _cands([0.5, 0.9, 0.95, 0.9, 0.9], [True, False, False, False, False], [7, -1, -1, -1, -1], [0] * 5)
+    c.boxes = _car_boxes([0.0, 0.6, 1.0, 0.3, 20.0])
+    c.labels = torch.tensor([0, 0, 0, 1, 0])
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5)).assign(c)  # radius 1.46 m for a car
+    assert a.box_from.tolist() == [1, 1, 2, 3, 4]
+    assert a.keep.tolist() == [True, False, True, True, True]  # query 1 refreshed track 7, so not born
+    assert a.ids.tolist() == [7, -1, 10, 11, 12]
+
+
+def test_refresh_needs_the_miss_score_and_the_radius():
+    c = _cands([0.5, 0.3, 0.9], [True, False, False], [7, -1, -1], [0, 0, 0])
+    c.boxes = _car_boxes([0.0, 0.2, 1.6])  # 0.2 m away but below miss_score 0.35; 1.6 m > 1.46 m
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5)).assign(c)
+    assert a.box_from.tolist() == [0, 1, 2]
+    wide = Lifecycle(TrackingConfig(refresh_radius=0.6)).assign(c)  # 1.75 m
+    assert wide.box_from.tolist() == [2, 1, 2]
+
+
+def test_one_detect_query_refreshes_one_track_best_track_first():
+    # two live tracks either side of one detection: the better-scoring track (index 1) takes it
+    c = _cands([0.5, 0.8, 0.9], [True, True, False], [7, 8, -1], [0, 0, 0])
+    c.boxes = _car_boxes([-0.4, 0.5, 0.0])
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5)).assign(c)
+    assert a.box_from.tolist() == [0, 2, 2]
+
+
+def test_the_nearest_detection_refreshes_even_when_a_farther_one_scores_higher():
+    c = _cands([0.5, 0.9, 0.6], [True, False, False], [7, -1, -1], [0, 0, 0])
+    c.boxes = _car_boxes([0.0, 5.0, 0.3])
+    a = Lifecycle(TrackingConfig(refresh_radius=2.0)).assign(c)  # 5.8 m: both within
+    assert a.box_from.tolist() == [2, 1, 2]
+    assert a.keep.tolist() == [True, True, False]
+
+
+def test_duplicates_are_judged_on_the_refreshed_boxes():
+    # track 0 at x=0 moves to its detection at x=1.2; the birth at x=2.4 (outside the refresh radius,
+    # 2.4 m from the old box) is 1.2 m < 1.46 m from the refreshed box: a duplicate, not born
+    c = _cands([0.5, 0.8, 0.9], [True, False, False], [7, -1, -1], [0, 0, 0])
+    c.boxes = _car_boxes([0.0, 1.2, 2.4])
+    dedup = Lifecycle(TrackingConfig(duplicate_radius=0.5)).assign(c)
+    assert dedup.keep.tolist() == [True, False, True]  # without the refresh detection 2 is born
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5, duplicate_radius=0.5)).assign(c)
+    assert a.box_from.tolist() == [1, 1, 2]
+    assert a.keep.tolist() == [True, False, False]

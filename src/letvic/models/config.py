@@ -190,6 +190,10 @@ class TrackingConfig:
 
     ``duplicate_radius``: centre-distance de-duplication of live tracks and births at inference, as a
     fraction of the box's sqrt(l x w) (0: off, as released; :mod:`letvic.models.duplicates`).
+
+    ``refresh_radius``: at inference a live track takes the box (and next reference) of the nearest
+    detect query of its class that scores >= ``miss_score`` within this fraction of the track box's
+    sqrt(l x w); that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`).
     """
 
     birth_score: float = 0.4
@@ -200,6 +204,7 @@ class TrackingConfig:
     train_drop_prob: float = 0.1
     train_fp_ratio: float = 0.3
     duplicate_radius: float = 0.0
+    refresh_radius: float = 0.0
 
 
 @dataclass(frozen=True)

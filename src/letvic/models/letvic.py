@@ -262,6 +262,11 @@ class LETVIC(nn.Module):
 
         # ---- the one place where training and inference differ: who assigns identities ----
         assignment = assigner.assign(candidates, inputs.gt)
+        last_ref = dec.references[-1]
+        if assignment.box_from is not None:  # refreshed tracks report (and carry on) a detect query's box
+            boxes = boxes[assignment.box_from]
+            last_ref = last_ref[:, assignment.box_from]
+            candidates = replace(candidates, boxes=boxes)
 
         memory = empty = None
         if self.query_interaction.memory_bank is not None:
@@ -272,7 +277,7 @@ class LETVIC(nn.Module):
                 memory[:, :n_track] = state.memory.to(memory.dtype)
                 empty[:n_track] = state.memory_mask
         with self._autocast():
-            new_state = self.query_interaction(dec.hidden[-1], pos, dec.references[-1], candidates, assignment,
+            new_state = self.query_interaction(dec.hidden[-1], pos, last_ref, candidates, assignment,
                                                memory, empty)
         new_state = replace(new_state, content=new_state.content.float(), pos=new_state.pos.float(),
                             reference=new_state.reference.float(),

@@ -9,6 +9,15 @@ With ``TrackingConfig.duplicate_radius`` > 0 (not in the release; the ``small`` 
 live tracks and the births are de-duplicated by centre distance (:mod:`letvic.models.duplicates`),
 live tracks first: a detect query is not born on top of a live track or of a better birth, and the
 weaker of two live tracks on one object ends.
+
+With ``TrackingConfig.refresh_radius`` > 0 (not in the release) a live track takes the box of the
+nearest detect query of its class scoring >= ``miss_score`` within ``refresh_radius x sqrt(l x w)`` of
+the track's box (greedy, best-scoring tracks first, one detect query per track), and that detect query
+is not born. The track keeps its identity, content and score; its reported box and the reference it
+carries into the next frame are the detect query's. Why: a track query's reference is advanced by its
+predicted velocity and the decoder barely re-localises it, so its centre error grows from frame to
+frame (docs/training.md "Track-query drift"), while a heatmap-born detect query is placed afresh every
+frame from the sub-cell offset.
 """
 
 from __future__ import annotations
@@ -39,9 +48,15 @@ class Lifecycle:
         alive_track = is_track & (misses < cfg.max_misses)
         # detect queries: birth
         born = ~is_track & (scores >= cfg.birth_score)
+        box_from = None
+        boxes = candidates.boxes
+        if cfg.refresh_radius > 0:
+            box_from = refresh_sources(candidates, alive_track, cfg.refresh_radius, cfg.miss_score)
+            born[box_from[box_from != torch.arange(len(box_from), device=box_from.device)]] = False
+            boxes = boxes[box_from]
         if cfg.duplicate_radius > 0:
             cand = (alive_track | born).nonzero().flatten()
-            unique = suppress_duplicates(candidates.boxes[cand], candidates.labels[cand], scores[cand],
+            unique = suppress_duplicates(boxes[cand], candidates.labels[cand], scores[cand],
                                          cfg.duplicate_radius, priority=is_track[cand])
             dropped = cand[~unique]
             born[dropped] = False
@@ -54,4 +69,31 @@ class Lifecycle:
         report = keep & (scores >= cfg.report_score)
         ids[is_track & ~alive_track] = -1
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
-                                  next_id=candidates.next_id + n_born)
+                                  next_id=candidates.next_id + n_born, box_from=box_from)
+
+
+def refresh_sources(candidates: QueryCandidates, alive_track: torch.Tensor, radius_factor: float,
+                    min_score: float) -> torch.Tensor:
+    """(N,) long: the query whose box each query reports - itself, or for a live track the nearest detect
+    query of its class scoring >= ``min_score`` within ``radius_factor x sqrt(l x w)`` of the track's box.
+
+    Greedy over the live tracks, best score first; each detect query refreshes at most one track.
+    """
+    n = len(candidates)
+    source = torch.arange(n, device=candidates.scores.device)
+    tracks = alive_track.nonzero().flatten()
+    dets = (~candidates.is_track & (candidates.scores >= min_score)).nonzero().flatten()
+    if tracks.numel() == 0 or dets.numel() == 0:
+        return source
+    tracks = tracks[torch.argsort(candidates.scores[tracks].detach(), descending=True)]
+    boxes = candidates.boxes.detach().float()
+    d = torch.cdist(boxes[tracks, :2], boxes[dets, :2])  # (T, D) metres
+    size = (boxes[tracks, 3].clamp_min(0) * boxes[tracks, 4].clamp_min(0)).sqrt()
+    ok = (candidates.labels[tracks, None] == candidates.labels[None, dets]) & (d < radius_factor * size[:, None])
+    d = torch.where(ok, d, torch.full_like(d, float("inf"))).cpu()
+    for i in range(tracks.numel()):
+        j = int(torch.argmin(d[i]))
+        if torch.isfinite(d[i, j]):
+            source[tracks[i]] = dets[j]
+            d[:, j] = float("inf")
+    return source

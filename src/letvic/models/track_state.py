@@ -174,6 +174,9 @@ class IdentityAssignment:
         iou: (N,) BEV IoU of each query's box with its assigned object (0 where none), training only.
         loss: the frame's loss (:class:`letvic.models.criterion.FrameLoss`) when the assigner is the
             training criterion, else None.
+        box_from: (N,) long, the query whose box and reference each query reports and carries on (a
+            live track refreshed from a detect query, ``TrackingConfig.refresh_radius``), or None
+            (every query its own).
     """
 
     ids: Tensor
@@ -183,3 +186,4 @@ class IdentityAssignment:
     next_id: int
     iou: Tensor | None = None
     loss: FrameLoss | None = None
+    box_from: Tensor | None = None
