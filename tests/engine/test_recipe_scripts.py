@@ -47,3 +47,24 @@ def test_eval_checkpoints_and_tune_lifecycle(tmp_path, capsys, load_script):
                       str(tmp_path / "tuned.safetensors")]) == 0
     out = capsys.readouterr().out
     assert out.count("\n| 0.") == 2 and (tmp_path / "tuned.safetensors").is_file()
+
+
+def _run_folder(path: Path, length: int, records: list[dict]) -> Path:
+    path.mkdir(parents=True)
+    (path / "config.json").write_text(json.dumps({"clips": {"length": length}}))
+    (path / "log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    return path
+
+
+def test_val_curve_counts_frames_across_stages(tmp_path, capsys, load_script):
+    script = load_script("benchmarks/plot_val_curve.py")
+    val = lambda step, m: {"step": step, "kind": "val", "mAP": m, "AMOTA": 0.1, "car_AP_0.5": 0.2}  # noqa: E731
+    det = _run_folder(tmp_path / "det", 1, [{"step": 50, "kind": "train"}, val(50, 0.3), val(100, 0.4)])
+    trk = _run_folder(tmp_path / "trk", 3, [val(20, 0.5), {"step": 30, "kind": "train"}])
+    points = script.curve([det, trk])
+    assert [(q["stage"], q["frames"]) for q in points] == [("det", 50), ("det", 100), ("trk", 160)]
+    out = tmp_path / "curve.png"
+    assert script.main([f"M={det},{trk}", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0 and "trk step 20 (160 frames): mAP 0.500" in capsys.readouterr().out
+    assert script.main([f"M={tmp_path / 'missing'}", "--out", str(out)]) == 1
+    assert script.main(["no-label", "--out", str(out)]) == 1
