@@ -43,15 +43,15 @@ def run(args: argparse.Namespace) -> int:
     from letvic.baselines.pointpillars.detector import PointPillars
     from letvic.commands.track import detection_path
     from letvic.data.latency import LatencyConvention
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
     from letvic.engine.distributed import pick_device
     from letvic.eval.results import results_from_predictions, write_results
 
     device = pick_device(args.device)
     detector = load_frame_detector(args.detector, device)
     split = None if args.split == "all" else args.split
-    ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
-                    latency_convention=LatencyConvention.parse(args.latency_convention))
+    ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
+                      latency_convention=LatencyConvention.parse(args.latency_convention))
     frame = TrackingFrame.WORLD if args.tracking_frame == "world" else TrackingFrame.SENSOR
     min_score = DEFAULT_TRACKING_MIN_SCORE if args.min_score is None else args.min_score
     tracker = AB3DMOTConfig(tracking_frame=frame, min_score=min_score)

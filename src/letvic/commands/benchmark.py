@@ -9,6 +9,7 @@ Example:
   letvic benchmark                                   # simulate the benchmark preset, all suites
   letvic benchmark --suite latency --train --budget-min 60 --out bench
   letvic benchmark --data /data/V2X-Seq-SPD --suite latency --latencies 0,100,200,300
+  letvic benchmark --sparse-data /data/V2X-Sim-2.0 --suite sparse --latencies 0,200,400
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", default=None, help="SPD root for the latency / CEC suites (default: simulate)")
     p.add_argument("--clean-data", default=None,
                    help="the --data scenes without calibration error (CEC upper bound; simulated without --data)")
-    p.add_argument("--sparse-data", default=None, help="SPD root for the sparse suite (default: simulate 'sparse')")
+    p.add_argument("--sparse-data", default=None,
+                   help="root for the sparse suite (Table II): V2X-Sim 2.0 (the paper's) or SPD, detected "
+                        "(default: simulate 'sparse')")
     p.add_argument("--suite", default="all", help="latency, cec, sparse, a comma list, or all (default)")
     p.add_argument("--out", default="benchmark_out", help="output folder (default benchmark_out)")
     p.add_argument("--train", action="store_true", help="train missing checkpoints (resumable)")

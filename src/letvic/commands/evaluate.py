@@ -88,7 +88,8 @@ def format_table(detection, tracking) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from letvic.data.precision import fixed_tree
-    from letvic.eval.ground_truth import ground_truth_from_spd
+    from letvic.data.formats import open_dataset
+    from letvic.eval.ground_truth import build_ground_truth
     from letvic.eval.metrics import evaluate, summary_json
     from letvic.eval.protocol import SPD_NUSCENES_V1
     from letvic.eval.results import read_results
@@ -99,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else min(4, _cpus_available())
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
-    gt = ground_truth_from_spd(args.data, args.split, protocol)
+    dataset = open_dataset(args.data, split=args.split)  # V2X-Seq-SPD or V2X-Sim 2.0
+    gt = build_ground_truth((dataset.get(i, load_points=False) for i in range(len(dataset))), protocol)
     results = read_results(args.results, kind=args.kind, known_tokens=gt.sample_tokens, protocol=protocol)
     detection, tracking = evaluate(gt, results, protocol, workers=workers)
 

@@ -1,4 +1,4 @@
-"""Summarise a V2X-Seq-SPD root: sequences, cooperative pairs, missing infrastructure frames, the class
+"""Summarise a V2X-Seq-SPD or V2X-Sim 2.0 root (the format is detected and printed): sequences, cooperative pairs, missing infrastructure frames, the class
 histogram of the cooperative GT, point counts, and a calibration sanity check (median distance between
 the vehicle-side and infrastructure-side boxes of the same objects, with and without system_error_offset).
 """
@@ -10,9 +10,11 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("root", help="dataset root holding vehicle-side/, infrastructure-side/, cooperative/")
+    parser.add_argument("root", help="dataset root: V2X-Seq-SPD (vehicle-side/, infrastructure-side/, cooperative/) "
+                                     "or V2X-Sim 2.0 (<version>/ tables, sweeps/)")
     parser.add_argument("--split", choices=("train", "val", "test"), default=None,
-                        help="only the sequences of this split (from cooperative-split-data-spd.json)")
+                        help="only the sequences of this split (SPD: cooperative-split-data-spd.json; "
+                             "V2X-Sim: LET-VIC's 50/20/30 scene split)")
     parser.add_argument("--latency-frames", type=int, default=0, metavar="K",
                         help="infrastructure delay in frames (default 0: synchronous pairs)")
     parser.add_argument("--latency-convention", choices=("dair", "letvic"), default="letvic",

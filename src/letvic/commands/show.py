@@ -8,8 +8,9 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("root", help="dataset root holding vehicle-side/, infrastructure-side/, cooperative/")
-    parser.add_argument("--frame", required=True, metavar="ID", help="vehicle frame id (e.g. 000009)")
+    parser.add_argument("root", help="dataset root: V2X-Seq-SPD or V2X-Sim 2.0 (detected)")
+    parser.add_argument("--frame", required=True, metavar="ID",
+                        help="vehicle frame id (SPD: e.g. 000009; V2X-Sim: the sample token)")
     parser.add_argument("--out", default=None, metavar="PNG", help="output image (default bev_<ID>.png)")
     parser.add_argument("--latency-frames", type=int, default=0, metavar="K",
                         help="use the infrastructure frame K frames late (default 0)")
@@ -17,11 +18,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
     from letvic.errors import ConfigError
     from letvic.viz.bev import plot_frame
 
-    dataset = SPDDataset(args.root, latency_frames=args.latency_frames)
+    dataset = open_dataset(args.root, latency_frames=args.latency_frames)
     ids = dataset.frame_ids
     frame_id = str(args.frame).zfill(6) if str(args.frame).isdigit() else str(args.frame)
     if frame_id not in ids:

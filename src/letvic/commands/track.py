@@ -36,7 +36,7 @@ def detection_path(tracking_path):
 
 def run(args: argparse.Namespace) -> int:
     from letvic.data.latency import LatencyConvention
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
     from letvic.engine.distributed import pick_device
     from letvic.engine.inference import track_dataset
     from letvic.engine.inference import with_tracking_overrides
@@ -46,8 +46,8 @@ def run(args: argparse.Namespace) -> int:
     device = pick_device(args.device)
     model = with_tracking_overrides(load_model(args.checkpoint, device), args.overrides)
     split = None if args.split == "all" else args.split
-    ds = SPDDataset(args.data, split=split, latency_frames=args.latency_frames,
-                    latency_convention=LatencyConvention.parse(args.latency_convention))
+    ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
+                      latency_convention=LatencyConvention.parse(args.latency_convention))
     run_ = track_dataset(model, ds, progress=not args.no_progress)
     tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
     detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))

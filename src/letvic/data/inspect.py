@@ -1,10 +1,11 @@
-"""Summary and calibration sanity check of an SPD root: what ``letvic inspect`` prints.
+"""Summary and calibration sanity check of a V2X-Seq-SPD or V2X-Sim 2.0 root: what ``letvic inspect`` prints.
 
 :func:`inspect_dataset` reads every cooperative frame once (points included, to count them) and
 returns an :class:`InspectReport`: sequence / pair counts, pairs without an infrastructure frame,
 the class histogram of the cooperative GT whose centre lies inside the vehicle point-cloud range
 (ground plane only, ``letvic.models.config.VEHICLE_RANGE``), per-frame point and GT counts, and a
-calibration check.
+calibration check. The root's format is detected (:func:`letvic.data.formats.detect_format`) and
+reported.
 
 Calibration check: for every cooperative object labelled on both sides (``veh_track_id`` and
 ``inf_track_id`` both set) the vehicle-side box (matched by ``track_id == veh_track_id`` in the
@@ -26,8 +27,9 @@ from typing import Any
 
 import numpy as np
 
+from letvic.data.formats import DataFormat, format_of, open_dataset
 from letvic.data.latency import LatencyConvention
-from letvic.data.spd_reader import ReaderStats, SPDDataset
+from letvic.data.spd_reader import ReaderStats
 from letvic.data.structures import AgentFrame, CooperativeFrame
 from letvic.geometry.transforms import invert
 
@@ -76,11 +78,13 @@ class InspectReport:
     frames: list[FrameSummary]
     calibration: CalibrationCheck
     stats: ReaderStats = field(default_factory=ReaderStats)
+    data_format: str = DataFormat.SPD.value
 
     def to_json(self) -> dict[str, Any]:
         """A JSON-serialisable dict with the keys of issue 2 item 6 plus calibration and stats."""
         return {
             "root": self.root,
+            "format": self.data_format,
             "split": self.split,
             "latency_frames": self.latency_frames,
             "latency_convention": self.latency_convention,
@@ -97,6 +101,7 @@ class InspectReport:
         """A human-readable summary: totals, classes, calibration, one row per sequence."""
         lines = [
             f"root                    {self.root}",
+            f"format                  {self.data_format}",
             f"split                   {self.split or 'all'}",
             f"latency                 {self.latency_frames} frame(s), {self.latency_convention} convention",
             f"sequences               {self.sequences}",
@@ -169,18 +174,18 @@ def inspect_dataset(
     """Read every cooperative frame of ``root`` once and summarise it.
 
     Args:
-        root: an SPD root.
+        root: a V2X-Seq-SPD or V2X-Sim 2.0 root.
         split: restrict to "train" / "val" / "test" (None: all entries).
         latency_frames: delay k in frames for the pairing reported in ``frames``.
         latency_convention: DAIR or LETVIC.
         progress: show a tqdm bar on stderr (only for roots of 100 pairs or more, and only on a TTY).
 
     Raises:
-        DataFormatError / ConfigError: as :class:`SPDDataset`.
+        DataFormatError / ConfigError: as :func:`letvic.data.formats.open_dataset`.
     """
     from letvic.models.config import VEHICLE_RANGE
 
-    ds = SPDDataset(root, split=split, latency_frames=latency_frames, latency_convention=latency_convention)
+    ds = open_dataset(root, split=split, latency_frames=latency_frames, latency_convention=latency_convention)
     classes: Counter[str] = Counter()
     frames: list[FrameSummary] = []
     with_offset: list[float] = []
@@ -226,4 +231,5 @@ def inspect_dataset(
         latency_convention=ds.latency_convention.value, sequences=len(ds.sequences()), pairs=len(ds),
         missing_infrastructure=sum(f.infrastructure_frame is None for f in frames),
         classes=dict(sorted(classes.items())), frames=frames, calibration=calibration, stats=ds.stats,
+        data_format=format_of(ds).value,
     )

@@ -141,7 +141,7 @@ class SuiteConfig:
         models: restrict to these model names or display names (empty: all).
         clean_data: the ``data`` scenes without calibration error (CEC upper bound); simulated when
             ``data`` is None, else the upper-bound columns are not available unless given.
-        sparse_data: an SPD root for the sparse suite (None: simulate ``sparse_sim`` into out/data).
+        sparse_data: a V2X-Sim 2.0 or SPD root for the sparse suite (None: simulate ``sparse_sim`` into out/data).
         benchmark_sim, sparse_sim: the simulator configs used when simulating.
         preset: the model preset the suite's models are trained from ("small"; "tiny" in tests).
         train_overrides: extra ``--set`` overrides for every training run (tests: "max_iters=1").

@@ -76,9 +76,9 @@ class PeakMemory:
 
 def _frames(dataset: SuiteDataset, split: str, n: int) -> list:
     """Up to ``n`` frames of the split with an infrastructure sweep (fewer if the split has fewer)."""
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
 
-    ds = SPDDataset(dataset.root, split=split)
+    ds = open_dataset(dataset.root, split=split)
     out = []
     for i in range(len(ds)):
         frame = ds[i]

@@ -1,4 +1,5 @@
-"""The suite's datasets: simulated (cached by their simulator config) or given SPD roots.
+"""The suite's datasets: simulated (cached by their simulator config) or given roots (V2X-Seq-SPD, or
+V2X-Sim 2.0 for ``--sparse-data``: the paper's Table II data set; the format is detected).
 
 - MAIN: ``--data`` or the ``benchmark`` preset simulated into ``out/data/benchmark``;
 - CLEAN: the MAIN scenes without calibration error (``calib_error_m = calib_error_deg = 0``, same
@@ -6,7 +7,8 @@
   same - checked here frame by frame), the CEC suite's upper bound. For a given ``--data`` written
   by the simulator its recorded config (``letvic_simulation.json``) is re-simulated without error;
   real data needs ``--clean-data``;
-- SPARSE: ``--sparse-data`` or the ``sparse`` preset simulated into ``out/data/sparse``.
+- SPARSE: ``--sparse-data`` (an SPD or a V2X-Sim 2.0 root) or the ``sparse`` preset simulated into
+  ``out/data/sparse``.
 
 Each dataset carries a ``key`` (its simulator config hash, or a given root's path + data_info
 stamp) that downstream stage keys include, so re-simulating invalidates what was computed on it.
@@ -34,8 +36,9 @@ class SuiteDataset:
     """One dataset of the suite.
 
     Attributes:
-        kind: its role. root: the SPD root (None when not available). key: identity hash for stage keys.
+        kind: its role. root: the root (None when not available). key: identity hash for stage keys.
         simulated: written by the suite. reason: why it is not available ("" when it is).
+        data_format: "V2X-Seq-SPD" (also every simulated root) or "V2X-Sim 2.0".
     """
 
     kind: DataKind
@@ -43,6 +46,7 @@ class SuiteDataset:
     key: str
     simulated: bool = False
     reason: str = ""
+    data_format: str = "V2X-Seq-SPD"
 
     @property
     def available(self) -> bool:
@@ -50,10 +54,15 @@ class SuiteDataset:
 
 
 def given_root_key(root: Path) -> str:
-    """Key of a user-given SPD root: its resolved path and the size / mtime of its index files."""
+    """Key of a user-given root: its resolved path and the size / mtime of its index files (SPD's
+    data_info and split files; a V2X-Sim root's tables, which an SPD root does not have)."""
+    from letvic.data.v2xsim_tables import REQUIRED_TABLES, table_folders
+
     stamps = {}
-    for rel in ("cooperative/data_info.json", "cooperative-split-data-spd.json", "vehicle-side/data_info.json",
-                "infrastructure-side/data_info.json"):
+    rels = ["cooperative/data_info.json", "cooperative-split-data-spd.json", "vehicle-side/data_info.json",
+            "infrastructure-side/data_info.json"]
+    rels += [f"{d.name}/{t}.json" for d in table_folders(root) for t in REQUIRED_TABLES]
+    for rel in rels:
         p = root / rel
         stamps[rel] = [p.stat().st_size, p.stat().st_mtime_ns] if p.is_file() else None
     return stage_key("data", 1, root=str(root.resolve()), stamps=stamps)
@@ -97,13 +106,13 @@ def simulated_dataset(kind: DataKind, root: Path, sim, log: StageLog, progress: 
 
 
 def same_ground_truth(root_a: Path, root_b: Path, split: str) -> tuple[bool, str]:
-    """Whether two SPD roots have the same frames and cooperative GT on ``split`` (boxes, classes, ids).
+    """Whether two roots have the same frames and cooperative GT on ``split`` (boxes, classes, ids).
 
     Returns (identical, a description of the first difference or "").
     """
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
 
-    a, b = SPDDataset(root_a, split=split), SPDDataset(root_b, split=split)
+    a, b = open_dataset(root_a, split=split), open_dataset(root_b, split=split)
     if a.frame_ids != b.frame_ids:
         return False, f"frame ids differ ({len(a)} vs {len(b)} frames)"
     for i in range(len(a)):
@@ -139,10 +148,14 @@ def checked_same_ground_truth(main: SuiteDataset, clean: SuiteDataset, split: st
 
 
 def _given_or_simulated(kind: DataKind, given, folder: Path, sim_cfg, log: StageLog, progress: bool) -> SuiteDataset:
-    """The user's root for ``kind`` when one was given, else the simulated one in ``folder`` (cached)."""
+    """The user's root for ``kind`` when one was given (its format checked now, so that a wrong root is
+    a named error before any stage runs), else the simulated one in ``folder`` (cached)."""
     if given is not None:
+        from letvic.data.formats import detect_format
+
         root = Path(given)
-        return SuiteDataset(kind, root, given_root_key(root))
+        fmt = detect_format(root)
+        return SuiteDataset(kind, root, given_root_key(root), data_format=fmt.value)
     return simulated_dataset(kind, folder, sim_cfg, log, progress)
 
 

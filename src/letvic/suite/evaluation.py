@@ -1,7 +1,8 @@
 """Evaluate stage: a tracked run's results files -> the suite's metrics (nuScenes protocol, cached).
 
 Detection (mAP) is scored on ``detection.json``, tracking (AMOTA, AMOTP, MOTA, IDS) on
-``tracking.json``, both against :func:`letvic.eval.ground_truth.ground_truth_from_spd` of the split.
+``tracking.json``, both against :func:`letvic.eval.ground_truth.build_ground_truth` of the split's
+frames (:func:`letvic.data.formats.open_dataset`: a V2X-Seq-SPD or a V2X-Sim 2.0 root).
 The stage writes ``metrics.json`` (the row metrics plus the full summary) next to the results files;
 its key is the track stage's key plus the protocol name and this stage's version.
 """
@@ -28,11 +29,13 @@ class GroundTruthCache:
     _gt: dict = field(default_factory=dict)
 
     def get(self, root: Path, split: str):
-        from letvic.eval.ground_truth import ground_truth_from_spd
+        from letvic.data.formats import open_dataset
+        from letvic.eval.ground_truth import build_ground_truth
 
         k = (str(root), split)
         if k not in self._gt:
-            self._gt[k] = ground_truth_from_spd(root, split)
+            ds = open_dataset(root, split=split)
+            self._gt[k] = build_ground_truth(ds.get(i, load_points=False) for i in range(len(ds)))
         return self._gt[k]
 
 

@@ -189,14 +189,15 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
                            else "none here (the Checkpoints table says how each was trained)"),
               "split": cfg.split, "latencies (ms)": ", ".join(str(x) for x in cfg.latencies_ms)}
     for kind, d in datasets.items():
-        header[f"data ({kind.value})"] = (str(d.root) + (" (simulated)" if d.simulated else "")) if d.root else d.reason
+        header[f"data ({kind.value})"] = (str(d.root) + (" (simulated)" if d.simulated else f" ({d.data_format})")
+                                          if d.root else d.reason)
     cec_none = next((e.name for e in entries if e.suite is Suite.CEC and e.name.endswith("_cec_none")), "")
     results_json = out / "results.json"
     results_json.write_text(json.dumps(fixed_tree({  # floats at the precision of letvic.data.precision
         "header": header, "hardware": hardware, "device": str(device), "budget_min": cfg.budget_min,
         "latencies_ms": list(cfg.latencies_ms), "split": cfg.split, "suites": [s.value for s in cfg.suites],
         "datasets": {k.value: {"root": str(d.root) if d.root else None, "key": d.key, "simulated": d.simulated,
-                               "status": d.reason or "ok"} for k, d in datasets.items()},
+                               "format": d.data_format, "status": d.reason or "ok"} for k, d in datasets.items()},
         "checkpoints": {n: c.to_json() for n, c in checkpoints.items()},
         "rows": [r.to_json() for r in rows], "cost": [c.to_json() for c in costs],
         "plots": {k: str(v) for k, v in plots.items()}, "visual": [str(p) for p in pngs],

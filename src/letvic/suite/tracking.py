@@ -76,7 +76,7 @@ def track_key_parts(entry: ModelEntry) -> dict[str, str]:
 
 
 def run_model(entry: ModelEntry, model, dataset, progress: bool):
-    """An :class:`~letvic.engine.inference.InferenceRun` of ``model`` over an ``SPDDataset``."""
+    """An :class:`~letvic.engine.inference.InferenceRun` of ``model`` over a dataset (SPD or V2X-Sim reader)."""
     if entry.kind.tracked_by_ab3dmot:
         from letvic.baselines.pipeline import detect_and_track
 
@@ -115,11 +115,11 @@ def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[
         shutil.copytree(twin, folder, dirs_exist_ok=True)  # results, run info, keys (and its evaluation)
         log.cached("track", f"{what} (the same weights' run, {twin.parent.name})")
     else:
-        from letvic.data.spd_reader import SPDDataset
+        from letvic.data.formats import open_dataset
         from letvic.eval.results import results_from_predictions, write_results
 
         start = time.perf_counter()
-        ds = SPDDataset(dataset.root, split=split, latency_ms=float(latency_ms))
+        ds = open_dataset(dataset.root, split=split, latency_ms=float(latency_ms))
         run = run_model(entry, get_model(), ds, progress)
         folder.mkdir(parents=True, exist_ok=True)
         write_results(tracking, results_from_predictions(run.tracking, "tracking"))

@@ -57,12 +57,12 @@ def visual_stage(root: Path, split: str, latency_ms: int, models: list[VisualMod
         if all(p.is_file() for p in pngs) and (gif is None or gif.is_file()):
             log.cached("visual", f"{len(pngs)} frames")
             return pngs, gif
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
     from letvic.eval.results import FramePredictions, SampleBoxes, read_results
     from letvic.viz.tracks import Panel, plot_panels, write_gif
 
     start = time.perf_counter()
-    ds = SPDDataset(root, split=split, latency_ms=float(latency_ms))
+    ds = open_dataset(root, split=split, latency_ms=float(latency_ms))
     results = [read_results(m.track.tracking, "tracking").samples for m in models]
     first = next(iter(ds.sequences().values()))
     for old in folder.glob("*.png"):
