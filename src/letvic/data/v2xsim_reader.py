@@ -31,8 +31,8 @@ nuScenes ``size`` [w, l, h] becomes (l, w, h)) in the vehicle LiDAR frame, kept 
 converter keeps them (``valid_points_yx`` and the cooperative ``valid_flag``): centre inside the
 vehicle's field of view (forward x in [0, 50] m within +-45 degrees of the LiDAR x axis) OR inside
 the roadside unit's (the same rule in the roadside LiDAR frame of the sample, or of the nearest
-sample of the scene with a roadside sweep when this one has none: the units are static), AND inside the +-50 m square of the
-vehicle LiDAR frame. ``from_side`` is "veh", "inf" or "veh_inf" by which field of view holds it;
+sample of the scene with a roadside sweep when this one has none: the units are static), AND
+inside the +-50 m square of the vehicle LiDAR frame. ``from_side`` is "veh", "inf" or "veh_inf" by which field of view holds it;
 ``track_id`` (and ``veh_track_id`` / ``inf_track_id`` where that side's field holds it) is the
 instance token. Velocity: the finite difference of the instance's world centre between the
 neighbouring samples of the scene (central, one-sided, or zero - as the SPD reader), rotated into
