@@ -1,4 +1,4 @@
-"""--sparse-data on a V2X-Sim 2.0 root: detected, keyed by its tables, evaluated, and not trained on."""
+"""--sparse-data on a V2X-Sim 2.0 root: detected, keyed by its tables, evaluated, and trained on."""
 
 from __future__ import annotations
 
@@ -40,13 +40,16 @@ def test_a_wrong_sparse_root_is_a_named_error_before_any_stage(tmp_path):
         prepare_datasets(cfg, {DataKind.SPARSE}, StageLog())
 
 
-def test_no_training_on_a_v2xsim_root(tmp_path):
+def test_training_on_a_v2xsim_root(tmp_path):
+    from letvic.engine.checkpoint import load_metadata
     from letvic.suite.models import model_entries
     from letvic.suite.training import resolve_checkpoint
 
     cfg = SuiteConfig(sparse_data=V2XSIM, out=tmp_path / "out", suites=(Suite.SPARSE,), train=True, progress=False,
-                      assets=tmp_path / "no_assets", preset="tiny")
+                      assets=tmp_path / "no_assets", preset="tiny", budget_min=5, threads=1,
+                      train_overrides=("clips.length=2", "num_workers=0", "val_split=", "max_iters=1"))
     datasets = prepare_datasets(cfg, {DataKind.SPARSE}, StageLog())
     entry = next(e for e in model_entries("tiny", tmp_path / "no_assets") if e.suite is Suite.SPARSE)
-    info = resolve_checkpoint(entry, cfg, datasets, StageLog())
-    assert not info.available and "reads V2X-Seq-SPD roots only" in info.status
+    info = resolve_checkpoint(entry, cfg, datasets, StageLog(quiet=True))
+    assert info.available and info.source == "trained" and info.steps == 1
+    assert load_metadata(info.path)["step"] == 1

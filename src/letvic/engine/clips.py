@@ -2,9 +2,9 @@
 
 Every window of ``length`` consecutive entries of a sequence is one sample (stride ``stride``). The
 infrastructure delay of a clip is drawn from ``latency_frames`` (the release's "robust training"
-union of k = 0..3) or fixed when the tuple has one value; one reader per latency value shares the
-pairing logic of :class:`letvic.data.spd_reader.SPDDataset`. Randomness (latency, augmentation) is a
-pure function of (seed, epoch, index), so a resumed run sees exactly the same clips.
+union of k = 0..3) or fixed when the tuple has one value; one reader per latency value
+(:func:`letvic.data.formats.open_dataset`: V2X-Seq-SPD or V2X-Sim 2.0) pairs the frames. Randomness
+(latency, augmentation) is a pure function of (seed, epoch, index), so a resumed run sees exactly the same clips.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import torch.utils.data
 
 from letvic.data.classes import ClassMapping
 from letvic.data.latency import LatencyConvention
-from letvic.data.spd_reader import SPDDataset
+from letvic.data.formats import open_dataset
 from letvic.data.structures import Clip
 from letvic.engine.augment import AugmentConfig, augment_clip
 from letvic.errors import ConfigError
@@ -62,8 +62,8 @@ class ClipDataset(torch.utils.data.Dataset):
         self.seed = seed
         self.epoch = 0
         self.readers = {
-            k: SPDDataset(root, split=split, latency_frames=k, latency_convention=config.latency_convention,
-                          class_mapping=class_mapping)
+            k: open_dataset(root, split=split, latency_frames=k, latency_convention=config.latency_convention,
+                            class_mapping=class_mapping)
             for k in sorted(set(config.latency_frames))
         }
         base = next(iter(self.readers.values()))

@@ -78,7 +78,7 @@ def _simulated_root(cfg: DemoConfig, progress: bool) -> Path:
 
 def run_demo(cfg: DemoConfig, progress: bool = True) -> DemoReport:
     """Run the demo (see the module docstring); raises ConfigError when a checkpoint is missing."""
-    from letvic.data.spd_reader import SPDDataset
+    from letvic.data.formats import open_dataset
     from letvic.engine.distributed import pick_device
     from letvic.engine.inference import track_dataset
     from letvic.engine.trainer import load_model
@@ -95,7 +95,7 @@ def run_demo(cfg: DemoConfig, progress: bool = True) -> DemoReport:
     cfg.out.mkdir(parents=True, exist_ok=True)
     root = Path(cfg.data) if cfg.data is not None else _simulated_root(cfg, progress)
     device = pick_device(cfg.device)
-    dataset = SPDDataset(root, split=cfg.split, latency_frames=cfg.latency_frames)
+    dataset = open_dataset(root, split=cfg.split, latency_frames=cfg.latency_frames)
     if len(dataset) == 0:
         raise ConfigError(f"{root}: split {cfg.split!r} is empty")
     gt = ground_truth_from_spd(root, cfg.split)

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from letvic.data.spd_reader import SPDDataset
+from letvic.data.formats import CooperativeDataset
 from letvic.errors import ConfigError
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import FramePredictions
@@ -68,7 +68,7 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
 
 
 @torch.no_grad()
-def track_dataset(model: LETVIC, dataset: SPDDataset, progress: bool = True,
+def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = True,
                   min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
                   max_detections: int = DEFAULT_MAX_DETECTIONS,
                   max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample,

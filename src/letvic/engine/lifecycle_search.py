@@ -14,7 +14,7 @@ import itertools
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
-from letvic.data.spd_reader import SPDDataset
+from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import load_weights, save_weights
 from letvic.engine.inference import track_dataset
 from letvic.errors import ConfigError
@@ -76,7 +76,7 @@ def search_lifecycle(model: LETVIC, data: str | Path, split: str, grid: dict[str
     from letvic.eval.metrics import evaluate_tracking, summary_json
     from letvic.eval.results import results_from_predictions
 
-    dataset = SPDDataset(data, split=split, latency_frames=latency_frames)
+    dataset = open_dataset(data, split=split, latency_frames=latency_frames)
     chosen = sorted(dataset.sequences())[:sequences]
     if not chosen:
         raise ConfigError(f"{data}: split {split!r} has no sequence to search the lifecycle on")

@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
-from letvic.data.spd_reader import SPDDataset
+from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import (earlier_stages, init_from_name, load_metadata, load_training_state,
                                      load_weights, save_training_state, save_weights)
 from letvic.engine.clips import ClipConfig, ClipDataset, first_item
@@ -268,8 +268,8 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     from letvic.eval.results import results_from_predictions
 
     try:
-        ds = SPDDataset(data, split=cfg.val_split, latency_frames=cfg.val_latency_frames,
-                        latency_convention=cfg.clips.latency_convention)
+        ds = open_dataset(data, split=cfg.val_split, latency_frames=cfg.val_latency_frames,
+                          latency_convention=cfg.clips.latency_convention)
     except LetvicError:
         return None
     if len(ds) == 0:

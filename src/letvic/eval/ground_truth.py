@@ -221,8 +221,9 @@ def build_ground_truth(
 def ground_truth_from_spd(
     root: str | Path, split: str = "val", protocol: EvalProtocol = SPD_NUSCENES_V1
 ) -> GroundTruth:
-    """GT of split ``split`` of the V2X-Seq-SPD root ``root`` (poses and labels only, no point clouds)."""
-    from letvic.data.spd_reader import SPDDataset
+    """GT of split ``split`` of the V2X-Seq-SPD (or V2X-Sim 2.0) root ``root`` (poses and labels only, no
+    point clouds)."""
+    from letvic.data.formats import open_dataset
 
-    dataset = SPDDataset(root, split=split)
+    dataset = open_dataset(root, split=split)
     return build_ground_truth((dataset.get(i, load_points=False) for i in range(len(dataset))), protocol)

@@ -6,8 +6,7 @@ with :func:`letvic.engine.trainer.train` under the per-model time budget into ``
 (resuming when that run folder holds a ``last`` checkpoint); else the model is "not available
 (run with --train)" - a row in the tables, never a crash. The trained checkpoint is not copied into
 the package: copy ``final.safetensors`` to ``<assets>/<name>.safetensors`` to ship it. Training
-reads V2X-Seq-SPD roots (simulated or real) only: on a V2X-Sim 2.0 ``--sparse-data`` root a model
-without a checkpoint is "not available" with that reason.
+reads either data set (V2X-Seq-SPD, simulated or real, or a V2X-Sim 2.0 ``--sparse-data`` root).
 
 An entry that runs another entry's weights (``ModelEntry.weights_of``: ``letvic_small_ab3dmot``
 runs ``letvic_small``'s) resolves to that entry's checkpoint and run folder (``<name>`` above is
@@ -29,8 +28,6 @@ from letvic.suite.config import DataKind, ModelEntry, SuiteConfig
 from letvic.suite.datasets import SuiteDataset
 
 NOT_AVAILABLE = "not available (run with --train)"
-#: The data format the trainer (``letvic.engine``) opens; a V2X-Sim root is evaluated, not trained on.
-TRAINABLE_FORMAT = "V2X-Seq-SPD"
 
 
 @dataclass(frozen=True)
@@ -120,10 +117,6 @@ def resolve_checkpoint(entry: ModelEntry, cfg: SuiteConfig, datasets: dict[DataK
     data = datasets.get(entry.train_data)
     if data is None or not data.available:
         return CheckpointInfo(None, status=f"not available (no {entry.train_data.value} training data)")
-    if data.data_format != TRAINABLE_FORMAT:
-        return CheckpointInfo(None, status=f"not available (--train reads {TRAINABLE_FORMAT} roots only; "
-                                            f"{data.root} is {data.data_format}: train on an SPD root and copy the "
-                                            "checkpoint into --assets)")
     from letvic.engine.trainer import train
 
     try:
