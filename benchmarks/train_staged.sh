@@ -13,6 +13,11 @@
 # started again (benchmarks/train_run.sh); a finished one is skipped. The script does not copy into
 # the package: `cp runs/<model>_small_trk/final.safetensors src/letvic/assets/models/<model>_small.safetensors`.
 #
+# Session 8 ran it with the horizons cut to 6500 + 1500 steps: the detection stages are the shipped
+# letvic_small / letv_small; the tracking stage at lr 5e-4 degraded both (docs/training.md "Round 5").
+# The model keys below are also the `small` preset's defaults since then; they stay explicit so that a
+# run started before that resumes the same model.
+#
 # Environment: DATA (default /work/data/sim_benchmark), RUNS (default runs), DET_STEPS (default 10000),
 # TRK_STEPS (default 3000), VAL_EVERY (default 2500), BACKBONE (the PointPillars checkpoint).
 set -euo pipefail

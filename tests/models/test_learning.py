@@ -188,8 +188,10 @@ def test_small_learns_a_frame_within_a_few_dozen_steps():
         model.eval()
         with torch.no_grad():
             inputs = model.prepare(frames[0], model.initial_state())
-            bev = model.encode_bev(inputs, model.initial_state())
-            init = model.heatmap_queries(bev, model.cfg.encoder.bev_shape)
+            sides = model.side_features(inputs)
+            bev = model.encode_bev(inputs, model.initial_state(), sides)
+            heat_map, heat_shape = model.decoder_map(bev, sides)  # the fine map in `small`
+            init = model.heatmap_queries(heat_map, heat_shape)
     finally:
         torch.set_num_threads(threads)
     first, last = np.mean(losses[:3]), np.mean(losses[-3:])
@@ -197,7 +199,7 @@ def test_small_learns_a_frame_within_a_few_dozen_steps():
     # at inference (BatchNorm on running statistics) the G strongest heatmap peaks are the G cars' cells
     from letvic.models.heatmap import heatmap_targets
 
-    target = heatmap_targets(inputs.gt.boxes, inputs.gt.labels, model.cfg.encoder.grid, model.cfg.encoder.bev_shape,
+    target = heatmap_targets(inputs.gt.boxes, inputs.gt.labels, model.cfg.encoder.grid, heat_shape,
                              model.cfg.num_classes)
     gt_cells = set((target.max(-1).values == 1.0).nonzero().flatten().tolist())
     assert set(init.cells[: len(gt_cells)].tolist()) == gt_cells

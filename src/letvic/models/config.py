@@ -296,7 +296,9 @@ def paper() -> ModelConfig:
 
 
 def small() -> ModelConfig:
-    """CPU-trainable preset (2 cores, <= 100 ms per frame); see docs/model.md for how it was chosen."""
+    """CPU-trainable preset (2 cores, <= 100 ms per frame); see docs/model.md for how it was chosen, and
+    docs/training.md "Recipe A/Bs" for its fine map, sub-cell offsets, cell-unit refinement, CO-MOT
+    positives and track refresh."""
     pillar = dict(pillar_size=(0.8, 0.8), max_points_per_pillar=32, max_pillars_train=6000, max_pillars_test=8000,
                   out_channels=32, bn_momentum=0.1)
     return ModelConfig(
@@ -306,9 +308,11 @@ def small() -> ModelConfig:
                           bn_momentum=0.1),
         encoder=BEVEncoderConfig(bev_shape=(40, 40), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
                                  tsa_points=4, cross_points=4, height_anchors=2),
+        # the localisation options of issue 17's A/Bs (docs/training.md "Recipe A/Bs", rounds 3-4)
         decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
-                              ffn_dims=128),
-        tracking=TrackingConfig(duplicate_radius=0.5),
+                              ffn_dims=128, fine_bev=True, heatmap_offset=True, refinement=CenterRefinement.CELLS),
+        loss=LossConfig(intermediate_tracked_positives=True),
+        tracking=TrackingConfig(duplicate_radius=0.5, refresh_radius=0.5),
     )
 
 
