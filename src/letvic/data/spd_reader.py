@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import logging
 from collections import OrderedDict
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,7 +42,8 @@ from letvic.data.latency import (LatencyConvention, Pairing, PairingStatus, fram
 from letvic.data.pcd import read_pcd_with_count
 from letvic.data.spd_calib import CalibKind, read_calibration, read_json
 from letvic.data.spd_writer import COOPERATIVE_DIR, DATA_INFO, SIDE_DIRS, SPLIT_FILE
-from letvic.data.structures import AgentFrame, AgentRole, Clip, CooperativeFrame, ObjectLabels
+from letvic.data.sequence_access import SequenceAccess
+from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.errors import ConfigError, DataFormatError
 from letvic.geometry.boxes import Boxes3D
 from letvic.geometry.transforms import invert
@@ -173,7 +173,7 @@ def _frame_id(value: Any) -> str | None:
     return None if text in ("", "-1", "None", "null") else text
 
 
-class SPDDataset:
+class SPDDataset(SequenceAccess):
     """A V2X-Seq-SPD root (or a split of it) as an indexable sequence of cooperative frames.
 
     Args:
@@ -370,39 +370,10 @@ class SPDDataset:
                                 "the sequence start; using vehicle only")
 
     # ------------------------------------------------------------------ public API
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def __getitem__(self, index: int) -> CooperativeFrame:
-        return self.get(index)
-
-    def __iter__(self) -> Iterator[CooperativeFrame]:
-        for i in range(len(self)):
-            yield self.get(i)
-
     @property
     def entries(self) -> list[CooperativeEntry]:
         """The cooperative entries in dataset order (after latency pairing)."""
         return list(self._entries)
-
-    @property
-    def frame_ids(self) -> list[str]:
-        """Vehicle frame ids in dataset order."""
-        return [e.vehicle_frame for e in self._entries]
-
-    def sequences(self) -> dict[str, list[int]]:
-        """Sequence id -> dataset indices of its entries in time order."""
-        return {k: list(v) for k, v in self._sequences.items()}
-
-    def clip(self, sequence_id: str, start: int = 0, length: int | None = None, load_points: bool = True) -> Clip:
-        """Consecutive frames ``start .. start+length-1`` (positions within the sequence) of one sequence."""
-        if sequence_id not in self._sequences:
-            raise KeyError(f"unknown sequence {sequence_id!r}; this dataset has {sorted(self._sequences)[:10]}...")
-        idx = self._sequences[sequence_id]
-        length = len(idx) - start if length is None else length
-        if start < 0 or length < 0 or start + length > len(idx):
-            raise IndexError(f"clip [{start}, {start + length}) is outside sequence {sequence_id} of {len(idx)} frames")
-        return Clip(sequence_id, [self.get(i, load_points) for i in idx[start:start + length]])
 
     def get(self, index: int, load_points: bool = True) -> CooperativeFrame:
         """The cooperative frame at ``index``.
@@ -412,10 +383,7 @@ class SPDDataset:
             load_points: False skips the PCD files: both agents get (0, 4) points, but poses, labels,
                 latency and GT are complete (fast GT access for evaluation).
         """
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for a dataset of {len(self)} frames")
-        index %= len(self)
-        entry = self._entries[index]
+        entry = self._entries[self._position(index)]
         vehicle = self.vehicle_frame(entry.vehicle_frame, load_points)
         infra = None
         if entry.infrastructure_frame is not None:

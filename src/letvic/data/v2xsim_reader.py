@@ -54,7 +54,6 @@ from __future__ import annotations
 
 import logging
 from collections import OrderedDict
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,7 +65,8 @@ from letvic.data.latency import (LatencyConvention, PairingStatus, frame_interva
 from letvic.data.lidar_bin import read_lidar_bin_with_count
 from letvic.data.spd_calib import read_json
 from letvic.data.spd_reader import ReaderStats
-from letvic.data.structures import AgentFrame, AgentRole, Clip, CooperativeFrame, ObjectLabels
+from letvic.data.sequence_access import SequenceAccess
+from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.data.v2xsim_tables import Annotation, SweepRecord, V2XSimTables, lidar_channel
 from letvic.errors import ConfigError, DataFormatError
 from letvic.geometry.boxes import Boxes3D
@@ -167,7 +167,7 @@ def letvic_split_of(scene_number: int) -> str:
     return "val" if r in (5, 6) else "test" if r in (7, 8, 9) else "train"
 
 
-class V2XSimDataset:
+class V2XSimDataset(SequenceAccess):
     """A V2X-Sim 2.0 root (or a split of it) as an indexable sequence of cooperative frames.
 
     Args:
@@ -329,46 +329,14 @@ class V2XSimDataset:
                                 "start; using vehicle only")
 
     # ------------------------------------------------------------------ public API (as SPDDataset)
-    def __len__(self) -> int:
-        return len(self._entries)
-
-    def __getitem__(self, index: int) -> CooperativeFrame:
-        return self.get(index)
-
-    def __iter__(self) -> Iterator[CooperativeFrame]:
-        for i in range(len(self)):
-            yield self.get(i)
-
     @property
     def entries(self) -> list[V2XSimEntry]:
         """The samples in dataset order (after latency pairing)."""
         return list(self._entries)
 
-    @property
-    def frame_ids(self) -> list[str]:
-        """Vehicle frame ids (sample tokens) in dataset order."""
-        return [e.vehicle_frame for e in self._entries]
-
-    def sequences(self) -> dict[str, list[int]]:
-        """Scene name -> dataset indices of its entries in time order."""
-        return {k: list(v) for k, v in self._sequences.items()}
-
-    def clip(self, sequence_id: str, start: int = 0, length: int | None = None, load_points: bool = True) -> Clip:
-        """Consecutive frames ``start .. start+length-1`` (positions within the scene) of one scene."""
-        if sequence_id not in self._sequences:
-            raise KeyError(f"unknown sequence {sequence_id!r}; this dataset has {sorted(self._sequences)[:10]}...")
-        idx = self._sequences[sequence_id]
-        length = len(idx) - start if length is None else length
-        if start < 0 or length < 0 or start + length > len(idx):
-            raise IndexError(f"clip [{start}, {start + length}) is outside sequence {sequence_id} of {len(idx)} frames")
-        return Clip(sequence_id, [self.get(i, load_points) for i in idx[start:start + length]])
-
     def get(self, index: int, load_points: bool = True) -> CooperativeFrame:
         """The cooperative frame at ``index`` (``load_points=False``: (0, 4) points, all else complete)."""
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for a dataset of {len(self)} frames")
-        index %= len(self)
-        entry = self._entries[index]
+        entry = self._entries[self._position(index)]
         vehicle = self.vehicle_frame(entry.vehicle_frame, load_points)
         infra = None
         if entry.infrastructure_frame is not None:
