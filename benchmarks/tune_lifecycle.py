@@ -5,7 +5,7 @@ Tracks the first ``--sequences`` sequences of ``--split`` once per grid point, p
 AMOTA first) and, with ``--write OUT``, a copy of the checkpoint whose metadata carries the best values.
 
     python benchmarks/tune_lifecycle.py runs/letvic_small_s2/final.safetensors --data /work/data/sim_benchmark \\
-        --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --write OUT.safetensors
+        --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --refresh-min 0,3 --refresh-score 0,1 --write OUT.safetensors
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--miss", help="miss_score values")
     p.add_argument("--max-misses", help="max_misses values")
     p.add_argument("--refresh", help="refresh_radius values (0: off)")
+    p.add_argument("--refresh-min", help="refresh_min_m values (metres)")
+    p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -44,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     grid = {k: v for k, v in {"birth_score": _values(args.birth), "report_score": _values(args.report),
                               "miss_score": _values(args.miss), "max_misses": _values(args.max_misses),
-                              "refresh_radius": _values(args.refresh)}.items()
+                              "refresh_radius": _values(args.refresh), "refresh_min_m": _values(args.refresh_min),
+                              "refresh_score": _values(args.refresh_score)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

@@ -25,6 +25,14 @@ def test_grid_points_vary_only_the_given_fields():
         grid_points(TrackingConfig(), {"train_keep_iou": [0.3]})
 
 
+def test_grid_points_take_the_refresh_switch_as_0_or_1():
+    pts = grid_points(TrackingConfig(), {"refresh_score": [0, 1], "refresh_min_m": [3]})
+    assert [p.refresh_score for p in pts] == [False, True] and all(p.refresh_score in (False, True) for p in pts)
+    assert all(p.refresh_min_m == 3.0 for p in pts)
+    with pytest.raises(ConfigError, match="refresh_score is a switch"):
+        grid_points(TrackingConfig(), {"refresh_score": [0.5]})
+
+
 def test_search_tracks_once_per_point_sorts_and_restores(tmp_path):
     torch.manual_seed(0)
     model = LETVIC(tiny())

@@ -68,3 +68,22 @@ def test_val_curve_counts_frames_across_stages(tmp_path, capsys, load_script):
     assert out.stat().st_size > 0 and "trk step 20 (160 frames): mAP 0.500" in capsys.readouterr().out
     assert script.main([f"M={tmp_path / 'missing'}", "--out", str(out)]) == 1
     assert script.main(["no-label", "--out", str(out)]) == 1
+
+
+def test_identity_switches_counts_add_up(tmp_path, capsys, load_script):
+    ckpt = _checkpoint(tmp_path / "m.safetensors")
+    script = load_script("benchmarks/identity_switches.py")
+    every = ["--set", "tracking.birth_score=0", "--set", "tracking.report_score=0", "--set", "tracking.miss_score=0"]
+    assert script.main([str(ckpt), "--data", str(FIXTURE), "--split", "train", "--match-m", "1000", "--json",
+                        *every]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert table and sum(r["gt"] for r in table.values()) > 0
+    for row in table.values():
+        assert row["matched"] + row["missed"] == row["gt"]
+        assert row["by_track"] + row["by_birth"] == row["matched"]
+        assert row["old_reported"] + row["old_unreported"] + row["old_dead"] == row["switches"]
+    # every query reported and a 1 km radius: each object with a track of its class is matched,
+    # carried tracks hold objects after the first frame
+    assert sum(r["matched"] for r in table.values()) > 0 and sum(r["by_track"] for r in table.values()) > 0
+    assert script.main([str(ckpt), "--data", str(FIXTURE), "--match-m", "0"]) == 1
+    assert "--match-m" in capsys.readouterr().err

@@ -126,3 +126,42 @@ def test_duplicates_are_judged_on_the_refreshed_boxes():
     a = Lifecycle(TrackingConfig(refresh_radius=0.5, duplicate_radius=0.5)).assign(c)
     assert a.box_from.tolist() == [1, 1, 2]
     assert a.keep.tolist() == [True, False, False]
+
+
+def _ped_boxes(xs):
+    boxes = torch.zeros(len(xs), 9)
+    boxes[:, 3], boxes[:, 4] = 0.6, 0.6  # sqrt(l w) = 0.6 m
+    boxes[:, 0] = torch.tensor(xs)
+    return boxes
+
+
+def test_refresh_min_m_widens_the_gate_of_small_objects():
+    # a pedestrian track 0.8 m from its detection: 0.5 x 0.6 m = 0.3 m gate misses it, a 1 m floor does not
+    c = _cands([0.5, 0.9], [True, False], [7, -1], [0, 0])
+    c.boxes = _ped_boxes([0.0, 0.8])
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5)).assign(c)
+    assert a.box_from.tolist() == [0, 1] and a.keep.tolist() == [True, True]  # a second identity is born
+    b = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_min_m=1.0)).assign(c)
+    assert b.box_from.tolist() == [1, 1] and b.keep.tolist() == [True, False]
+    assert b.ids.tolist() == [7, -1] and b.next_id == 10
+
+
+def test_refresh_score_lets_the_detection_confirm_a_sagging_track():
+    # track 7 scores 0.2 (< miss 0.35) with 4 misses; a detection of 0.9 refreshes it
+    c = _cands([0.2, 0.9], [True, False], [7, -1], [4, 0])
+    c.boxes = _car_boxes([0.0, 0.5])
+    own = Lifecycle(TrackingConfig(refresh_radius=0.5)).assign(c)
+    assert own.scores is None
+    assert own.keep.tolist() == [False, True] and own.ids.tolist() == [-1, 10]  # dies, a new identity is born
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True)).assign(c)
+    assert a.box_from.tolist() == [1, 1]
+    assert a.miss_counts.tolist()[0] == 0 and a.keep.tolist() == [True, False] and a.report.tolist() == [True, False]
+    assert torch.allclose(a.scores, torch.tensor([0.9, 0.9]))
+    assert a.ids.tolist() == [7, -1]
+
+
+def test_refresh_score_never_lowers_a_track_score():
+    c = _cands([0.8, 0.5], [True, False], [7, -1], [0, 0])
+    c.boxes = _car_boxes([0.0, 0.5])
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True)).assign(c)
+    assert a.box_from.tolist() == [1, 1] and torch.allclose(a.scores, torch.tensor([0.8, 0.5]))

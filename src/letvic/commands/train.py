@@ -3,7 +3,7 @@
 Examples:
   letvic train --preset small --data sim/benchmark --out runs/letvic_small
   letvic train --preset small --data sim/benchmark --out runs/letv_small --set model.use_infrastructure=false
-  letvic train --out runs/letvic_small --resume          # continue a killed run where it stopped
+  letvic train --data sim/benchmark --out runs/letvic_small --resume   # continue a killed run where it stopped
   torchrun --nproc_per_node 2 -m letvic train --preset tiny --data tests/fixtures/spd_mini --out runs/ddp
   letvic train --model pointpillars --fusion early --preset small --data sim/benchmark --out runs/pp_early
 """

@@ -1,5 +1,5 @@
 """Choose a trained model's inference lifecycle (birth / report / miss thresholds, max misses, the refresh
-radius) by AMOTA on a split it was trained on - never on the split it is scored on.
+radius, its metre floor and score rule) by AMOTA on a split it was trained on - never on the split it is scored on.
 
 The lifecycle (:class:`letvic.models.config.TrackingConfig`) is not learned: it decides which detect
 queries become tracks and when a track dies, so it moves AMOTA without changing the weights. The search
@@ -23,7 +23,8 @@ from letvic.models.letvic import LETVIC
 from letvic.overrides import to_dict
 
 #: the lifecycle fields a search may vary
-SEARCHABLE = ("birth_score", "report_score", "miss_score", "max_misses", "refresh_radius")
+SEARCHABLE = ("birth_score", "report_score", "miss_score", "max_misses", "refresh_radius", "refresh_min_m",
+              "refresh_score")
 
 
 @dataclass(frozen=True)
@@ -62,9 +63,18 @@ def grid_points(base: TrackingConfig, grid: dict[str, list[float]]) -> list[Trac
     types = {f.name: f.type for f in fields(TrackingConfig)}
     out = []
     for combo in itertools.product(*(grid[n] for n in names)):
-        values = {n: (int(v) if types[n] in (int, "int") else float(v)) for n, v in zip(names, combo)}
+        values = {n: _typed(n, types[n], v) for n, v in zip(names, combo)}
         out.append(replace(base, **values))
     return out
+
+
+def _typed(name: str, kind: object, value: float) -> int | float | bool:
+    """A grid value as the field's type; a bool field takes 0 or 1 only."""
+    if kind in (bool, "bool"):
+        if value not in (0, 1):
+            raise ConfigError(f"lifecycle search: {name} is a switch, expected 0 or 1, got {value:g}")
+        return bool(value)
+    return int(value) if kind in (int, "int") else float(value)
 
 
 def search_lifecycle(model: LETVIC, data: str | Path, split: str, grid: dict[str, list[float]],

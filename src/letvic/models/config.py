@@ -193,7 +193,9 @@ class TrackingConfig:
 
     ``refresh_radius``: at inference a live track takes the box (and next reference) of the nearest
     detect query of its class that scores >= ``miss_score`` within this fraction of the track box's
-    sqrt(l x w); that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`).
+    sqrt(l x w), but at least ``refresh_min_m`` metres (small objects drift further than their size);
+    that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`). With
+    ``refresh_score`` a refreshed track's score becomes the larger of its own and the detect query's.
     """
 
     birth_score: float = 0.4
@@ -205,6 +207,8 @@ class TrackingConfig:
     train_fp_ratio: float = 0.3
     duplicate_radius: float = 0.0
     refresh_radius: float = 0.0
+    refresh_min_m: float = 0.0
+    refresh_score: bool = False
 
 
 @dataclass(frozen=True)

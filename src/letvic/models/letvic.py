@@ -267,6 +267,9 @@ class LETVIC(nn.Module):
             boxes = boxes[assignment.box_from]
             last_ref = last_ref[:, assignment.box_from]
             candidates = replace(candidates, boxes=boxes)
+        if assignment.scores is not None:  # scores confirmed by a refreshing detection
+            scores = assignment.scores
+            candidates = replace(candidates, scores=scores)
 
         memory = empty = None
         if self.query_interaction.memory_bank is not None:

@@ -10,11 +10,14 @@ live tracks and the births are de-duplicated by centre distance (:mod:`letvic.mo
 live tracks first: a detect query is not born on top of a live track or of a better birth, and the
 weaker of two live tracks on one object ends.
 
-With ``TrackingConfig.refresh_radius`` > 0 (not in the release) a live track takes the box of the
+With ``TrackingConfig.refresh_radius`` > 0 (not in the release) a track takes the box of the
 nearest detect query of its class scoring >= ``miss_score`` within ``refresh_radius x sqrt(l x w)`` of
-the track's box (greedy, best-scoring tracks first, one detect query per track), and that detect query
-is not born. The track keeps its identity, content and score; its reported box and the reference it
-carries into the next frame are the detect query's. Why: a track query's reference is advanced by its
+the track's box, but at least ``refresh_min_m`` metres (greedy, best-scoring tracks first, one detect
+query per track), and that detect query is not born. The track keeps its identity and content; its
+reported box and the reference it carries into the next frame are the detect query's. With
+``refresh_score`` its score (for misses, reporting and the results file) becomes the larger of its own
+and the detect query's: the fresh detection confirms the track, so a track query whose own score sags
+is not left to die (or to linger unreported) while a new identity is born on its object. Why: a track query's reference is advanced by its
 predicted velocity and the decoder barely re-localises it, so its centre error grows from frame to
 frame (docs/training.md "Track-query drift"), while a heatmap-born detect query is placed afresh every
 frame from the sub-cell offset.
@@ -42,18 +45,22 @@ class Lifecycle:
         is_track = candidates.is_track
         ids = candidates.ids.clone()
         misses = candidates.miss_counts.clone()
-        # tracks: count misses, die after max_misses consecutive ones
-        low = scores < cfg.miss_score
-        misses = torch.where(is_track & low, misses + 1, torch.where(is_track, torch.zeros_like(misses), misses))
-        alive_track = is_track & (misses < cfg.max_misses)
-        # detect queries: birth
         born = ~is_track & (scores >= cfg.birth_score)
+        alive_track = is_track & (_missed(scores, is_track, misses, cfg.miss_score) < cfg.max_misses)
         box_from = None
         boxes = candidates.boxes
         if cfg.refresh_radius > 0:
-            box_from = refresh_sources(candidates, alive_track, cfg.refresh_radius, cfg.miss_score)
-            born[box_from[box_from != torch.arange(len(box_from), device=box_from.device)]] = False
+            # with refresh_score a refreshed track cannot miss, so every track may take a detection
+            box_from = refresh_sources(candidates, is_track if cfg.refresh_score else alive_track,
+                                       cfg.refresh_radius, cfg.miss_score, cfg.refresh_min_m)
+            refreshed = box_from != torch.arange(len(box_from), device=box_from.device)
+            born[box_from[refreshed]] = False
             boxes = boxes[box_from]
+            if cfg.refresh_score:  # the detect query's confirmation counts for the track
+                scores = torch.where(refreshed, torch.maximum(scores, scores[box_from]), scores)
+        # tracks: count misses, die after max_misses consecutive ones
+        misses = _missed(scores, is_track, misses, cfg.miss_score)
+        alive_track = is_track & (misses < cfg.max_misses)
         if cfg.duplicate_radius > 0:
             cand = (alive_track | born).nonzero().flatten()
             unique = suppress_duplicates(boxes[cand], candidates.labels[cand], scores[cand],
@@ -69,19 +76,28 @@ class Lifecycle:
         report = keep & (scores >= cfg.report_score)
         ids[is_track & ~alive_track] = -1
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
-                                  next_id=candidates.next_id + n_born, box_from=box_from)
+                                  next_id=candidates.next_id + n_born, box_from=box_from,
+                                  scores=scores if cfg.refresh_score and box_from is not None else None)
 
 
-def refresh_sources(candidates: QueryCandidates, alive_track: torch.Tensor, radius_factor: float,
-                    min_score: float) -> torch.Tensor:
-    """(N,) long: the query whose box each query reports - itself, or for a live track the nearest detect
-    query of its class scoring >= ``min_score`` within ``radius_factor x sqrt(l x w)`` of the track's box.
+def _missed(scores: torch.Tensor, is_track: torch.Tensor, misses: torch.Tensor, miss_score: float) -> torch.Tensor:
+    """(N,) long miss counts after this frame: +1 for a track scoring below ``miss_score``, 0 for one at
+    or above it (and for detect queries' unchanged entries)."""
+    low = scores < miss_score
+    return torch.where(is_track & low, misses + 1, torch.where(is_track, torch.zeros_like(misses), misses))
 
-    Greedy over the live tracks, best score first; each detect query refreshes at most one track.
+
+def refresh_sources(candidates: QueryCandidates, tracks_mask: torch.Tensor, radius_factor: float,
+                    min_score: float, min_radius_m: float = 0.0) -> torch.Tensor:
+    """(N,) long: the query whose box each query reports - itself, or for a track of ``tracks_mask``
+    the nearest detect query of its class scoring >= ``min_score`` within
+    ``max(radius_factor x sqrt(l x w), min_radius_m)`` metres of the track's box.
+
+    Greedy over the tracks, best score first; each detect query refreshes at most one track.
     """
     n = len(candidates)
     source = torch.arange(n, device=candidates.scores.device)
-    tracks = alive_track.nonzero().flatten()
+    tracks = tracks_mask.nonzero().flatten()
     dets = (~candidates.is_track & (candidates.scores >= min_score)).nonzero().flatten()
     if tracks.numel() == 0 or dets.numel() == 0:
         return source
@@ -89,7 +105,8 @@ def refresh_sources(candidates: QueryCandidates, alive_track: torch.Tensor, radi
     boxes = candidates.boxes.detach().float()
     d = torch.cdist(boxes[tracks, :2], boxes[dets, :2])  # (T, D) metres
     size = (boxes[tracks, 3].clamp_min(0) * boxes[tracks, 4].clamp_min(0)).sqrt()
-    ok = (candidates.labels[tracks, None] == candidates.labels[None, dets]) & (d < radius_factor * size[:, None])
+    gate = (radius_factor * size).clamp_min(min_radius_m)
+    ok = (candidates.labels[tracks, None] == candidates.labels[None, dets]) & (d < gate[:, None])
     d = torch.where(ok, d, torch.full_like(d, float("inf"))).cpu()
     for i in range(tracks.numel()):
         j = int(torch.argmin(d[i]))

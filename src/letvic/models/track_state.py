@@ -177,6 +177,9 @@ class IdentityAssignment:
         box_from: (N,) long, the query whose box and reference each query reports and carries on (a
             live track refreshed from a detect query, ``TrackingConfig.refresh_radius``), or None
             (every query its own).
+        scores: (N,) the scores the lifecycle judged and reported by, when they differ from the
+            queries' own (a refreshed track confirmed by its detection, ``TrackingConfig.refresh_score``),
+            else None.
     """
 
     ids: Tensor
@@ -187,3 +190,4 @@ class IdentityAssignment:
     iou: Tensor | None = None
     loss: FrameLoss | None = None
     box_from: Tensor | None = None
+    scores: Tensor | None = None
