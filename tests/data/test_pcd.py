@@ -48,13 +48,15 @@ def test_nan_rows_dropped_and_counted(tmp_path, encoding):
     pts[3, 0] = np.nan
     pts[7, 2] = np.nan
     pts[9, 1] = np.inf
-    pts[11, 3] = np.nan  # NaN intensity alone does not drop a point
+    pts[11, 3] = np.nan  # a NaN intensity drops its row too (issue 18: every field is checked)
+    pts[13, 3] = -np.inf
     write_pcd(tmp_path / "n.pcd", pts, encoding)
     got, dropped = read_pcd_with_count(tmp_path / "n.pcd")
-    assert dropped == 3
+    assert dropped == 5
     keep = np.ones(50, bool)
-    keep[[3, 7, 9]] = False
-    np.testing.assert_allclose(got[:, :3], pts[keep, :3], rtol=1e-6, atol=1e-4)
+    keep[[3, 7, 9, 11, 13]] = False
+    np.testing.assert_allclose(got, pts[keep], rtol=1e-6, atol=1e-4)
+    assert np.isfinite(got).all()
 
 
 @pytest.mark.parametrize("encoding", PCD_ENCODINGS)
@@ -108,3 +110,65 @@ def test_write_rejects_bad_input(tmp_path):
         write_pcd(tmp_path / "x.pcd", _points(3), "lzf")
     with pytest.raises(ValueError, match="N, 4"):
         write_pcd(tmp_path / "x.pcd", np.zeros((3, 3)))
+
+
+# --------------------------------------------------------------------------- lying headers (issue 18, class 5)
+
+def _with_header_field(data: bytes, key: bytes, value: bytes) -> bytes:
+    """``data`` with the header line starting ``key`` replaced by ``key value``."""
+    head, sep, body = data.partition(b"\nDATA ")
+    lines = [(key + b" " + value) if line.startswith(key + b" ") else line for line in head.split(b"\n")]
+    return b"\n".join(lines) + sep + body
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_points_smaller_than_the_body_is_an_error(tmp_path, encoding):
+    path = tmp_path / "lie.pcd"
+    write_pcd(path, _points(150), encoding)
+    data = _with_header_field(path.read_bytes(), b"POINTS", b"100")
+    path.write_bytes(_with_header_field(data, b"WIDTH", b"100"))
+    with pytest.raises(DataFormatError, match=r"lie\.pcd.*(POINTS|DATA)"):
+        read_pcd(path)
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_width_times_height_other_than_points_is_an_error(tmp_path, encoding):
+    path = tmp_path / "wh.pcd"
+    write_pcd(path, _points(40), encoding)
+    path.write_bytes(_with_header_field(path.read_bytes(), b"WIDTH", b"39"))
+    with pytest.raises(DataFormatError, match=r"wh\.pcd, field 'POINTS': .*WIDTH 39 x HEIGHT 1 = 39, but POINTS 40"):
+        read_pcd(path)
+
+
+def test_wrong_compressed_size_field_is_an_error(tmp_path):
+    import struct
+
+    path = tmp_path / "cs.pcd"
+    write_pcd(path, _points(300), "binary_compressed")
+    data = path.read_bytes()
+    start = data.index(b"DATA binary_compressed\n") + len(b"DATA binary_compressed\n")
+    compressed, uncompressed = struct.unpack("II", data[start:start + 8])
+    for fields in ((compressed - 40, uncompressed), (compressed, uncompressed + 16)):
+        path.write_bytes(data[:start] + struct.pack("II", *fields) + data[start + 8:])
+        with pytest.raises(DataFormatError, match=r"cs\.pcd"):
+            read_pcd(path)
+    path.write_bytes(data + b"\x00" * 64)  # a body longer than its size fields say
+    with pytest.raises(DataFormatError, match=r"cs\.pcd, field 'DATA'"):
+        read_pcd(path)
+
+
+def test_a_valid_file_with_a_trailing_newline_still_reads(tmp_path):
+    path = tmp_path / "nl.pcd"
+    pts = _points(20)
+    write_pcd(path, pts, "binary")
+    path.write_bytes(path.read_bytes() + b"\n")
+    assert read_pcd(path).shape == (20, 4)
+
+
+def test_parse_errors_are_one_line(tmp_path):
+    path = tmp_path / "h.pcd"
+    path.write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+                    "POINTS 1\nDATA ascii\n1 2 3\n")
+    with pytest.raises(DataFormatError) as err:
+        read_pcd(path)
+    assert "\n" not in str(err.value) and str(path) in str(err.value)

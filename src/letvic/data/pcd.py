@@ -1,14 +1,20 @@
 """PCD point-cloud files (v0.7, as in V2X-Seq-SPD): read to and write from (N, 4) float32 arrays.
 
 Parsing is delegated to ``pypcd4``; this module adds the SPD conventions: the fields are x, y, z
-(metres) and intensity (0-255); rows with a non-finite x, y or z are dropped; a missing intensity
-field reads as 0; a missing, truncated or corrupt file raises :class:`letvic.errors.DataFormatError`
-naming the file. Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
+(metres) and intensity (0-255); rows with a non-finite x, y, z or intensity are dropped (and counted
+by :func:`read_pcd_with_count`); a missing intensity field reads as 0; a missing, truncated or corrupt
+file raises :class:`letvic.errors.DataFormatError` naming the file, in one line. A header that does not
+describe its body is corrupt too: ``WIDTH x HEIGHT`` other than ``POINTS``, a binary body holding more
+(or fewer) rows than ``POINTS``, a compressed body whose size or uncompressed size disagrees with its
+8-byte size fields. Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import io
+import struct
 
 import numpy as np
 
@@ -19,6 +25,59 @@ from letvic.errors import DataFormatError
 PCD_ENCODINGS: tuple[str, ...] = ("ascii", "binary", "binary_compressed")
 
 _XYZI = ("x", "y", "z", "intensity")
+
+#: bytes a binary_compressed body may carry after its compressed block (padding of some writers)
+_COMPRESSED_SLACK = 16
+
+
+def _one_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` (pypcd4 / pydantic errors run over many lines)."""
+    text = str(exc).strip().splitlines()
+    first = text[0] if text else ""
+    return f"{type(exc).__name__}: {first[:200]}"
+
+
+def _header_end(raw: bytes) -> int:
+    """Offset of the first body byte: after the ``DATA`` line (or the 10th header line, as pypcd4 reads)."""
+    pos, lines = 0, 0
+    while pos < len(raw):
+        end = raw.find(b"\n", pos)
+        end = len(raw) if end < 0 else end + 1
+        line = raw[pos:end].strip()
+        pos = end
+        if not line or line.startswith(b"#"):
+            continue
+        lines += 1
+        if line.startswith(b"DATA") or lines >= 10:
+            break
+    return pos
+
+
+def _check_body(path: Path, raw: bytes, cloud) -> None:
+    """Refuse a header that lies about its body (see the module docstring)."""
+    meta = cloud.metadata
+    points = int(meta.points)
+    if int(meta.width) * int(meta.height) != points:
+        raise DataFormatError(path, f"PCD header has WIDTH {meta.width} x HEIGHT {meta.height} = "
+                              f"{int(meta.width) * int(meta.height)}, but POINTS {points}", field="POINTS")
+    if points == 0:
+        return
+    body = len(raw) - _header_end(raw)
+    row = cloud.pc_data.dtype.itemsize
+    encoding = str(getattr(meta.data, "value", meta.data))
+    if encoding == "binary":
+        if body - points * row >= row:
+            raise DataFormatError(path, f"PCD header promises {points} points but the binary body holds "
+                                  f"{body // row} rows ({body} bytes of {row}-byte rows)", field="POINTS")
+    elif encoding.startswith("binary"):  # binary_compressed
+        start = _header_end(raw)
+        compressed, uncompressed = struct.unpack("II", raw[start:start + 8])
+        if uncompressed != points * row:
+            raise DataFormatError(path, f"compressed PCD body unpacks to {uncompressed} bytes, but POINTS {points} "
+                                  f"x {row}-byte rows need {points * row}", field="DATA")
+        if not 0 <= body - 8 - compressed < _COMPRESSED_SLACK:
+            raise DataFormatError(path, f"compressed PCD body holds {body - 8} bytes after its size fields, but "
+                                  f"they announce {compressed}", field="DATA")
 
 
 def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
@@ -41,15 +100,23 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
     if not path.is_file():
         raise DataFormatError(path, "point-cloud file does not exist")
     try:
-        cloud = PointCloud.from_path(path)
-    except Exception as exc:  # pypcd4 raises ValueError / RuntimeError / KeyError / lzf errors
-        raise DataFormatError(path, f"cannot parse PCD file ({type(exc).__name__}: {exc})") from None
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataFormatError(path, f"cannot read PCD file ({exc.strerror or exc})") from None
+    try:
+        cloud = PointCloud.from_fileobj(io.BytesIO(raw))
+    except Exception as exc:  # pypcd4 raises ValueError / RuntimeError / KeyError / pydantic / lzf errors
+        raise DataFormatError(path, f"cannot parse PCD file ({_one_line(exc)})") from None
     expected = int(cloud.metadata.points)
     data = cloud.pc_data
     if data is None or data.shape[0] != expected:
         got = 0 if data is None else data.shape[0]
         raise DataFormatError(path, f"PCD header promises {expected} points but the file holds {got} (truncated?)",
                               field="POINTS")
+    try:
+        _check_body(path, raw, cloud)
+    except struct.error:
+        raise DataFormatError(path, "compressed PCD body is shorter than its 8-byte size fields", field="DATA") from None
     names = data.dtype.names or ()
     for name in ("x", "y", "z"):
         if name not in names:
@@ -63,7 +130,7 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
             out[:, col] = column
         else:
             out[:, col] = 0.0
-    finite = np.isfinite(out[:, :3]).all(axis=1)
+    finite = np.isfinite(out).all(axis=1)
     dropped = int(expected - np.count_nonzero(finite))
     if dropped:
         out = out[finite]

@@ -21,9 +21,14 @@ current vehicle LiDAR frame. It is therefore the object's own (ego-motion compen
 Fallbacks, counted in :attr:`SPDDataset.stats` and logged once per kind: a missing infrastructure
 frame (not in the infrastructure data_info, or before the start under latency) or file (point cloud,
 calibration, label) gives ``infrastructure=None``; boxes with a zero or negative dimension and boxes
-of unmapped types are dropped; non-finite point rows are dropped. A missing or corrupt vehicle /
-cooperative file, or malformed JSON anywhere, raises :class:`DataFormatError` naming the file and
-the field.
+of unmapped types are dropped; point rows with a non-finite field are dropped; an infrastructure sweep
+taken more than ``NEGATIVE_LATENCY_WARN_S`` after its vehicle sweep (reversed timestamps) is counted
+in ``negative_latency``. A missing or corrupt vehicle / cooperative file, malformed JSON anywhere, or
+an index that contradicts itself raises :class:`DataFormatError` naming the file and the field: a
+vehicle frame listed twice in the cooperative data_info, a cooperative entry whose
+``vehicle_sequence`` is not its vehicle frame's ``sequence_id``, a split naming a sequence the
+vehicle-side data_info does not have, a non-finite timestamp, a path field that is not a non-empty
+string, or a pairing whose latency exceeds ``MAX_ABS_LATENCY_S`` (docs/data.md "Timestamps").
 """
 
 from __future__ import annotations
@@ -57,6 +62,11 @@ _INFRA_REQUIRED = ("pointcloud_path", "calib_virtuallidar_to_world_path", "label
 _COOP_REQUIRED = ("vehicle_frame", "infrastructure_frame", "vehicle_sequence")
 _LABEL_CACHE_SIZE = 64
 
+#: a paired infrastructure sweep this much later than its vehicle sweep (s) is counted as reversed time
+NEGATIVE_LATENCY_WARN_S: float = 0.1
+#: a pairing whose latency (vehicle minus infrastructure timestamp) exceeds this in magnitude (s) is an error
+MAX_ABS_LATENCY_S: float = 60.0
+
 
 @dataclass
 class ReaderStats:
@@ -72,9 +82,11 @@ class ReaderStats:
             calibration or label file does not exist.
         zero_size_boxes: label boxes dropped for a zero (or negative) dimension.
         unmapped_types: label boxes dropped because the class mapping does not map their type.
-        nan_points: point rows dropped for a non-finite x, y or z.
+        nan_points: point rows dropped for a non-finite x, y, z or intensity.
         latency_rounded: sequences whose frame interval is not a divisor of the requested delay in
             milliseconds, so that the delay applied is the nearest whole frame (``letvic.data.latency``).
+        negative_latency: entries whose infrastructure sweep is more than ``NEGATIVE_LATENCY_WARN_S``
+            later than the vehicle sweep (a negative latency: reversed or shifted timestamps).
     """
 
     missing_infrastructure_frames: int = 0
@@ -84,6 +96,7 @@ class ReaderStats:
     unmapped_types: int = 0
     nan_points: int = 0
     latency_rounded: int = 0
+    negative_latency: int = 0
 
 
 @dataclass(frozen=True)
@@ -138,14 +151,19 @@ class CooperativeEntry:
 
 
 def _timestamp(value: Any, path: Path, fld: str) -> float:
+    if isinstance(value, bool):
+        raise DataFormatError(path, f"expected an integer-microsecond timestamp string, got {value!r}", field=fld)
     try:
         return int(str(value).strip()) / 1e6
     except (TypeError, ValueError):
         try:  # tolerate a float of microseconds
-            return float(value) / 1e6
-        except (TypeError, ValueError):
+            out = float(value) / 1e6
+        except (TypeError, ValueError, OverflowError):
             raise DataFormatError(path, f"expected an integer-microsecond timestamp string, got {value!r}",
                                   field=fld) from None
+    if not np.isfinite(out):
+        raise DataFormatError(path, f"expected a finite integer-microsecond timestamp, got {value!r}", field=fld)
+    return out
 
 
 def _as_float(value: Any, path: Path, fld: str) -> float:
@@ -244,6 +262,7 @@ class SPDDataset(SequenceAccess):
             self._sequences[seq_id] = []
             for j, ((vid, _, sync_id, offset, label), pairing) in enumerate(zip(seq_rows, pairings)):
                 self._count_pairing(pairing, vid, self._wanted_frame(sync, j, k))
+                self._check_latency(vid, pairing.infrastructure_frame)
                 self._sequences[seq_id].append(len(self._entries))
                 self._entries.append(CooperativeEntry(vid, seq_id, sync_id, pairing.infrastructure_frame,
                                                       pairing.status, k, offset, label))
@@ -265,6 +284,9 @@ class SPDDataset(SequenceAccess):
             for key in required:
                 if key not in row:
                     raise DataFormatError(path, "missing key", field=f"[{i}].{key}")
+                if key.endswith("_path") and (not isinstance(row[key], str) or not row[key].strip()):
+                    raise DataFormatError(path, f"expected a relative file path, got {row[key]!r}",
+                                          field=f"[{i}].{key}")
 
             def resolve(key: str, row: dict = row) -> Path:
                 rel = str(row[key])
@@ -312,6 +334,11 @@ class SPDDataset(SequenceAccess):
                                   field=f"batch_split.{split}") from None
         if not isinstance(seqs, list):
             raise DataFormatError(path, "expected a list of sequence ids", field=f"batch_split.{split}")
+        known = {rec.sequence_id for rec in self._vehicle.values()}
+        unknown = sorted({str(s) for s in seqs} - known)
+        if unknown:
+            raise DataFormatError(path, f"names sequence(s) {unknown[:5]} that vehicle-side/{DATA_INFO} does not have",
+                                  field=f"batch_split.{split}")
         return {str(s) for s in seqs}
 
     def _read_cooperative(self, keep: set[str] | None) -> list[tuple[str, str, str | None, tuple[float, float], Path]]:
@@ -320,6 +347,7 @@ class SPDDataset(SequenceAccess):
         if not isinstance(rows, list):
             raise DataFormatError(path, f"expected a JSON list of pair objects, got {type(rows).__name__}")
         out = []
+        first_row: dict[str, int] = {}
         for i, row in enumerate(rows):
             if not isinstance(row, dict):
                 raise DataFormatError(path, "expected a JSON object", field=f"[{i}]")
@@ -327,12 +355,20 @@ class SPDDataset(SequenceAccess):
                 if key not in row:
                     raise DataFormatError(path, "missing key", field=f"[{i}].{key}")
             seq = str(row["vehicle_sequence"])
-            if keep is not None and seq not in keep:
-                continue
             vid = str(row["vehicle_frame"])
+            if vid in first_row:
+                raise DataFormatError(path, f"vehicle frame {vid} is listed twice (entries [{first_row[vid]}] and [{i}])",
+                                      field=f"[{i}].vehicle_frame")
+            first_row[vid] = i
             if vid not in self._vehicle:
                 raise DataFormatError(path, f"vehicle frame {vid} is not in vehicle-side/{DATA_INFO}",
                                       field=f"[{i}].vehicle_frame")
+            if self._vehicle[vid].sequence_id != seq:
+                raise DataFormatError(path, f"vehicle_sequence {seq} disagrees with vehicle-side/{DATA_INFO}, which puts "
+                                      f"frame {vid} in sequence {self._vehicle[vid].sequence_id}",
+                                      field=f"[{i}].vehicle_sequence")
+            if keep is not None and seq not in keep:
+                continue
             off = row.get("system_error_offset") or {}
             if not isinstance(off, dict):
                 raise DataFormatError(path, "expected {delta_x, delta_y}", field=f"[{i}].system_error_offset")
@@ -341,6 +377,22 @@ class SPDDataset(SequenceAccess):
             label = self.root / COOPERATIVE_DIR / "label" / f"{vid}.json"
             out.append((vid, seq, _frame_id(row["infrastructure_frame"]), offset, label))
         return out
+
+    def _check_latency(self, vehicle_frame: str, infrastructure_frame: str | None) -> None:
+        """Refuse an absurd latency, count a reversed one (docs/data.md "Timestamps")."""
+        inf = self._infra.get(infrastructure_frame) if infrastructure_frame is not None else None
+        if inf is None:
+            return
+        latency = self._vehicle[vehicle_frame].timestamp - inf.timestamp
+        if abs(latency) > MAX_ABS_LATENCY_S:
+            raise DataFormatError(self.root / COOPERATIVE_DIR / DATA_INFO,
+                                  f"vehicle frame {vehicle_frame} pairs with infrastructure frame {infrastructure_frame} "
+                                  f"{latency:.6g} s apart (|latency| must be <= {MAX_ABS_LATENCY_S:g} s); check the "
+                                  "pointcloud_timestamp of both data_info files", field="pointcloud_timestamp")
+        if latency < -NEGATIVE_LATENCY_WARN_S:
+            self._count("negative_latency", vehicle_frame,
+                        message=f"vehicle frame {vehicle_frame}: infrastructure frame {infrastructure_frame} is "
+                                f"{-latency:.3f} s later than it (a negative latency; reversed timestamps?)")
 
     def _wanted_frame(self, sync: list[str | None], j: int, k: int) -> str | None:
         """The infrastructure frame id entry j asks for at delay k (for counting a missing one)."""
