@@ -165,3 +165,262 @@ def test_reversed_timestamps_are_counted(root, capsys, caplog):
 def test_valid_fixture_has_no_negative_latency(capsys):
     assert main(["inspect", str(FIXTURE), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["stats"]["negative_latency"] == 0
+
+
+# ---------------------------------------------------------------------------- numeric flags and --set values
+
+@pytest.mark.parametrize("argv, flag", [
+    (["simulate", "{tmp}/s", "--seconds", "nan"], "--seconds"),
+    (["simulate", "{tmp}/s", "--seconds", "-1"], "--seconds"),
+    (["simulate", "{tmp}/s", "--frame-rate", "inf"], "--frame-rate"),
+    (["simulate", "{tmp}/s", "--sequences", "0"], "--sequences"),
+    (["simulate", "{tmp}/s", "--system-error-fraction", "2"], "--system-error-fraction"),
+    (["simulate", "{tmp}/s", "--infra-drop-rate", "nan"], "--infra-drop-rate"),
+    (["simulate", "{tmp}/s", "--seed", "-3"], "--seed"),
+    (["simulate", "{tmp}/s", "--vehicle-beams", "0"], "--vehicle-beams"),
+    (["show", "{fixture}", "--frame", "0", "--extent", "nan"], "--extent"),
+    (["show", "{fixture}", "--frame", "0", "--extent", "-5"], "--extent"),
+    (["model-info", "--points", "-1"], "--points"),
+    (["baseline", "--detector", "x", "--data", "{fixture}", "--out", "{tmp}/o.json", "--min-score", "nan"], "--min-score"),
+    (["baseline", "--detector", "x", "--data", "{fixture}", "--out", "{tmp}/o.json", "--min-score", "1.5"], "--min-score"),
+    (["evaluate", "--data", "{fixture}", "--results", "r.json", "--workers", "0"], "--workers"),
+    (["track", "--checkpoint", "c", "--data", "{fixture}", "--out", "{tmp}/o.json", "--latency-frames", "-1"],
+     "--latency-frames"),
+    (["inspect", "{fixture}", "--latency-frames", "-2"], "--latency-frames"),
+    (["train", "--data", "{fixture}", "--stop-after", "-1"], "--stop-after"),
+    (["benchmark", "--budget-min", "nan"], "--budget-min"),
+])
+def test_numeric_flag_out_of_range_is_refused(tmp_path, capsys, argv, flag):
+    argv = [a.format(tmp=tmp_path, fixture=FIXTURE) for a in argv]
+    line = _parse_fails(capsys, argv, f"argument {flag}", "expected")
+    assert "got" in line
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "NaN"])
+def test_set_non_finite_value_is_refused(tmp_path, capsys, value):
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny",
+                    "--set", f"optim.lr={value}"], "--set optim.lr", "finite")
+    assert not (tmp_path / "r" / "config.json").exists()
+
+
+# ============================================================================ checkpoints
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """A randomly initialised tiny LET-VIC checkpoint (valid: tracking with it works)."""
+    import torch
+
+    from letvic.engine.checkpoint import save_weights
+    from letvic.models.config import preset
+    from letvic.models.letvic import LETVIC
+    from letvic.overrides import to_dict
+
+    torch.manual_seed(0)
+    cfg = preset("tiny")
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.safetensors"
+    save_weights(path, LETVIC(cfg).state_dict(), {"model": to_dict(cfg), "step": 0, "preset": "tiny"})
+    return path
+
+
+def _edited_checkpoint(src: Path, dst: Path, edit) -> Path:
+    from letvic.engine.checkpoint import load_weights, save_weights
+
+    tensors, meta = load_weights(src)
+    edit(tensors)
+    save_weights(dst, tensors, meta)
+    return dst
+
+
+def _first_float_tensor(tensors) -> str:
+    return next(k for k, v in tensors.items() if v.is_floating_point() and v.numel() > 1)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_checkpoint_with_non_finite_weights_is_refused(tmp_path, capsys, tiny_checkpoint, bad):
+    name = {}
+
+    def poison(t):
+        name["k"] = _first_float_tensor(t)
+        t[name["k"]].view(-1)[3] = bad
+
+    ckpt = _edited_checkpoint(tiny_checkpoint, tmp_path / "nan.safetensors", poison)
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json", "--no-progress"],
+           "nan.safetensors", name["k"], "NaN / inf")
+    assert not (tmp_path / "t.json").exists()
+
+
+def test_checkpoint_with_a_missing_tensor_names_it(tmp_path, capsys, tiny_checkpoint):
+    name = {}
+
+    def drop(t):
+        name["k"] = _first_float_tensor(t)
+        del t[name["k"]]
+
+    ckpt = _edited_checkpoint(tiny_checkpoint, tmp_path / "m.safetensors", drop)
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"],
+           "m.safetensors", name["k"], "missing")
+
+
+def test_checkpoint_with_a_mis_shaped_tensor_names_it(tmp_path, capsys, tiny_checkpoint):
+    import torch
+
+    name = {}
+
+    def reshape(t):
+        name["k"] = _first_float_tensor(t)
+        t[name["k"]] = torch.zeros(3, 1, 2)
+
+    ckpt = _edited_checkpoint(tiny_checkpoint, tmp_path / "s.safetensors", reshape)
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"],
+           "s.safetensors", name["k"], "(3, 1, 2)")
+
+
+def test_checkpoint_with_an_unexpected_tensor_names_it(tmp_path, capsys, tiny_checkpoint):
+    import torch
+
+    ckpt = _edited_checkpoint(tiny_checkpoint, tmp_path / "u.safetensors",
+                              lambda t: t.__setitem__("stray.weight", torch.zeros(2)))
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"],
+           "u.safetensors", "stray.weight")
+
+
+def test_garbage_checkpoint_is_one_line(tmp_path, capsys):
+    ckpt = tmp_path / "g.safetensors"
+    ckpt.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00{\"a\": [1, 2" + b"\x00" * 40)
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"], "g.safetensors")
+
+
+def test_set_non_finite_tracking_value_is_refused(tmp_path, capsys, tiny_checkpoint):
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", tmp_path / "t.json",
+                    "--set", "tracking.birth_score=nan"], "tracking.birth_score", "finite")
+
+
+# ============================================================================ 3. devices and output paths
+
+@pytest.mark.parametrize("device", ["gpu0", "mps", "cuda:99", "cuda"])
+def test_bad_device_names_the_flag(tmp_path, capsys, tiny_checkpoint, device):
+    import torch
+
+    if device == "cuda" and torch.cuda.is_available():
+        pytest.skip("CUDA is available here")
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", tmp_path / "t.json",
+                    "--device", device], "--device", repr(device))
+
+
+def test_output_under_a_regular_file(tmp_path, capsys, tiny_checkpoint):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", blocker / "t.json"],
+           "--out", "is a file, not a folder")
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", tmp_path / "r.json", "--out", blocker / "m"],
+           "--out", str(blocker))
+    _fails(capsys, ["show", FIXTURE, "--frame", "0", "--out", blocker / "b.png"], "--out", str(blocker))
+    _fails(capsys, ["simulate", blocker / "sim", "--no-progress"], str(blocker), "is a file")
+    _fails(capsys, ["simulate", blocker, "--no-progress"], "OUT", "is a file")
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", blocker / "run"], "--out", str(blocker))
+    assert blocker.read_text() == "x"
+
+
+def test_output_file_that_is_a_folder(tmp_path, capsys, tiny_checkpoint):
+    (tmp_path / "t.json").mkdir()
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", tmp_path / "t.json"],
+           "--out", "is a folder")
+
+
+def test_output_onto_the_checkpoint_is_refused(tmp_path, capsys, tiny_checkpoint):
+    ckpt = tmp_path / "c.json"
+    shutil.copy(tiny_checkpoint, ckpt)
+    before = ckpt.read_bytes()
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", ckpt], "--out", "input")
+    assert ckpt.read_bytes() == before
+
+
+@pytest.mark.parametrize("code", ["ENOSPC", "EDQUOT", "EROFS", "EACCES"])
+def test_a_full_disk_is_one_line(capsys, monkeypatch, code):
+    import errno
+
+    import letvic.commands.inspect as command
+
+    def full(args):
+        raise OSError(getattr(errno, code), "No space left on device", "/data/out/metrics.json")
+
+    monkeypatch.setattr(command, "run", full)
+    _fails(capsys, ["inspect", FIXTURE], "/data/out/metrics.json", "No space left")
+
+
+def test_an_unexpected_os_error_keeps_its_traceback(monkeypatch):
+    import errno
+
+    import letvic.commands.inspect as command
+
+    def broken(args):
+        raise OSError(errno.EIO, "Input/output error", "/x")
+
+    monkeypatch.setattr(command, "run", broken)
+    with pytest.raises(OSError, match="Input/output"):
+        main(["inspect", str(FIXTURE)])
+
+
+# ============================================================================ 2. data loss
+
+def test_evaluate_never_overwrites_its_results_file(tmp_path, capsys):
+    results = tmp_path / "run" / "metrics.json"
+    results.parent.mkdir()
+    results.write_text(json.dumps({"meta": {}, "results": {}}))
+    before = results.read_bytes()
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results], "metrics.json", "--out", "input")
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results, "--out", results.parent], "--out", "input")
+    assert results.read_bytes() == before
+    # with another --out it evaluates and writes there
+    assert main(["evaluate", "--data", str(FIXTURE), "--results", str(results), "--out", str(tmp_path / "m")]) == 0
+    assert (tmp_path / "m" / "metrics.json").is_file() and results.read_bytes() == before
+
+
+def test_evaluate_over_zero_frames_is_an_error(tmp_path, capsys):
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps({"meta": {}, "results": {}}))
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--split", "test", "--results", results],
+           "split 'test'", "no frames")
+    assert not (tmp_path / "metrics.json").exists()
+
+
+def test_simulate_into_a_non_empty_folder_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / "sim"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    argv = ["simulate", out, "--sequences", "1", "--seconds", "0.3", "--no-progress"]
+    _fails(capsys, argv, str(out), "--overwrite")
+    assert (out / "keep.txt").read_text() == "mine" and len(list(out.iterdir())) == 1
+    assert main([str(a) for a in argv] + ["--overwrite"]) == 0
+    capsys.readouterr()
+    assert not (out / "keep.txt").exists()  # replaced whole, not mixed
+    assert (out / "cooperative" / "data_info.json").is_file()
+    assert [p.name for p in tmp_path.iterdir()] == ["sim"]  # no temporary left beside it
+    # an empty existing folder is fine without --overwrite
+    (tmp_path / "empty").mkdir()
+    assert main(["simulate", str(tmp_path / "empty"), "--sequences", "1", "--seconds", "0.3", "--no-progress"]) == 0
+
+
+def test_a_failed_simulate_leaves_no_folder(tmp_path, capsys):
+    # a config the simulator refuses once it starts: too many frames for SPD's 6-digit ids
+    _fails(capsys, ["simulate", tmp_path / "sim", "--sequences", "5000", "--seconds", "1000", "--no-progress"],
+           "6-digit")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_paired_results_are_written_together(tmp_path):
+    from letvic.commands.track import detection_path, write_result_pair
+    from letvic.eval.results import Results, ResultKind, SampleBoxes
+    from letvic.geometry.boxes import Boxes3D
+
+    good = Results(ResultKind.TRACKING)
+    boxes = Boxes3D(np.full((1, 3), np.nan), np.ones((1, 3)), np.zeros(1), np.zeros((1, 2)), "world")
+    bad = Results(ResultKind.DETECTION, {"000010": SampleBoxes("000010", boxes, ["car"], np.ones(1))})
+    out = tmp_path / "t.json"
+    out.write_text("old tracking")
+    with pytest.raises(ValueError):
+        write_result_pair(out, good, bad)  # the detection twin cannot be written (NaN)
+    assert out.read_text() == "old tracking" and not detection_path(out).exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["t.json"]  # no temporaries left
+    write_result_pair(out, good, Results(ResultKind.DETECTION))
+    assert json.loads(out.read_text())["results"] == {} and detection_path(out).is_file()

@@ -8,6 +8,7 @@ and ``run(args) -> int``. Command modules import heavy dependencies (torch, the 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
@@ -25,6 +26,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("letvic.commands.demo", "simulate, track with the shipped LET-VIC and LET-V, evaluate, draw"),
     "benchmark": ("letvic.commands.benchmark", "the paper's tables (latency, CEC, sparse), cost and visuals, cached"),
 }
+
+
+#: OSError numbers that mean the environment refused (not a letvic bug): printed as one line, exit 1
+_ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM})
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +58,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except LetvicError as exc:
         print(f"letvic {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        # the environment refused a write (full disk, quota, read-only or forbidden path): one line naming
+        # the file; any other OSError is unexpected and keeps its traceback
+        if exc.errno not in _ENVIRONMENT_ERRNOS:
+            raise
+        where = exc.filename if exc.filename is not None else "(unknown file)"
+        print(f"letvic {args.command}: error: {where}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"letvic {args.command}: interrupted", file=sys.stderr)

@@ -18,8 +18,13 @@ class DataFormatError(LetvicError, ValueError):
     def __init__(self, path: str | Path, message: str, field: str | None = None) -> None:
         self.path = str(path)
         self.field = field
+        self.message = message
         where = f"{self.path}" + (f", field {field!r}" if field else "")
         super().__init__(f"{where}: {message}")
+
+    def __reduce__(self):
+        # picklable (a DataLoader worker sends it to the main process): rebuilt from its three parts
+        return (type(self), (self.path, self.message, self.field))
 
 
 class ConfigError(LetvicError, ValueError):

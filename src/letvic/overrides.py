@@ -2,7 +2,7 @@
 
 ``apply_overrides(cfg, ["encoder.num_layers=2", "encoder.cec=predicted", "vehicle_pillars.pillar_size=0.4,0.4"])``
 returns a new config; a wrong key names the valid keys at that level, a wrong value names the
-expected type (or the enum's choices). Supported field types: int, float, bool, str, enums and
+expected type (or the enum's choices); a float that is NaN or infinite is refused. Supported field types: int, float, bool, str, enums and
 tuples of those.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import typing
 from collections.abc import Iterable
 from typing import Any
@@ -48,9 +49,12 @@ def _parse(text: str, tp: Any, key: str) -> Any:
         raise ConfigError(f"--set {key}: expected a boolean (true/false), got {text!r}")
     if tp in (int, float, str):
         try:
-            return tp(text)
+            value = tp(text)
         except ValueError:
             raise ConfigError(f"--set {key}: expected {tp.__name__}, got {text!r}") from None
+        if tp is float and not math.isfinite(value):
+            raise ConfigError(f"--set {key}: expected a finite number, got {text!r}")
+        return value
     raise ConfigError(f"--set {key}: fields of type {tp} cannot be set from the command line")
 
 

@@ -28,7 +28,7 @@ from letvic.baselines.pointpillars.detector import PointPillars
 from letvic.data.objects import Detections
 from letvic.data.spd_reader import SPDDataset
 from letvic.data.structures import CooperativeFrame
-from letvic.engine.checkpoint import load_weights
+from letvic.engine.checkpoint import check_state_dict, load_weights
 from letvic.engine.inference import InferenceRun
 from letvic.errors import DataFormatError
 from letvic.eval.protocol import SPD_NUSCENES_V1
@@ -82,10 +82,8 @@ def load_detector(path: str | Path, device: torch.device | str = "cpu") -> Point
         raise DataFormatError(path, f"invalid PointPillars configuration ({exc})",
                               field="metadata.letvic.pointpillars") from None
     model = PointPillars(cfg)
-    try:
-        model.load_state_dict(tensors)
-    except RuntimeError as exc:
-        raise DataFormatError(path, f"weights do not fit the stored configuration ({exc})") from None
+    check_state_dict(path, tensors, model)  # a missing / mis-shaped tensor is named, in one line
+    model.load_state_dict(tensors)
     return model.to(device).eval()
 
 

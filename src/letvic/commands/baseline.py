@@ -18,18 +18,20 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--detector", required=True,
                    help="detector weights (.safetensors): PointPillars (letvic train --model pointpillars), or "
                         "LET-VIC / LET-V (letvic train): its own detections, tracked by AB3DMOT")
     p.add_argument("--data", required=True, help="SPD root")
     p.add_argument("--split", default="val", help="train, val, test or all (default val)")
-    p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
+    p.add_argument("--latency-frames", type=number(int, at_least=0), default=0, help="infrastructure delay k in frames (default 0)")
     p.add_argument("--latency-convention", default="letvic", choices=["letvic", "dair"])
     p.add_argument("--tracking-frame", default="vehicle", choices=["vehicle", "world"],
                    help="AB3DMOT's frame: the vehicle LiDAR frame as DAIR-V2X releases it (default), or the "
                         "world frame (ego motion removed)")
-    p.add_argument("--min-score", type=float, default=None,
+    p.add_argument("--min-score", type=number(float, at_least=0, at_most=1), default=None,
                    help="detections scoring below this are not tracked (default 0.1; the detection file keeps "
                         "them all)")
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
@@ -41,13 +43,14 @@ def run(args: argparse.Namespace) -> int:
     from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
     from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_frame_detector
     from letvic.baselines.pointpillars.detector import PointPillars
-    from letvic.commands.track import detection_path
+    from letvic.commands.track import check_outputs, write_result_pair
     from letvic.data.latency import LatencyConvention
     from letvic.data.formats import open_dataset
     from letvic.engine.distributed import pick_device
-    from letvic.eval.results import results_from_predictions, write_results
+    from letvic.eval.results import results_from_predictions
 
     device = pick_device(args.device)
+    out = check_outputs(args.out, inputs=[args.detector])
     detector = load_frame_detector(args.detector, device)
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
@@ -56,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
     min_score = DEFAULT_TRACKING_MIN_SCORE if args.min_score is None else args.min_score
     tracker = AB3DMOTConfig(tracking_frame=frame, min_score=min_score)
     run_ = detect_and_track(detector, ds, tracker, progress=not args.no_progress)
-    tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
-    detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
+    tracking, detection = write_result_pair(out, results_from_predictions(run_.tracking, "tracking"),
+                                            results_from_predictions(run_.detection, "detection"))
     if isinstance(detector, PointPillars):
         name = f"PointPillars ({detector.cfg.fusion.value} fusion)"
     else:  # a LETVICDetector: the model's own detections

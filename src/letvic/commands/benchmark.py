@@ -18,6 +18,8 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--data", default=None, help="SPD root for the latency / CEC suites (default: simulate)")
     p.add_argument("--clean-data", default=None,
@@ -28,16 +30,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--suite", default="all", help="latency, cec, sparse, a comma list, or all (default)")
     p.add_argument("--out", default="benchmark_out", help="output folder (default benchmark_out)")
     p.add_argument("--train", action="store_true", help="train missing checkpoints (resumable)")
-    p.add_argument("--budget-min", type=float, default=60.0, help="training budget per model, minutes (default 60; 0: no limit, the full schedule)")
+    p.add_argument("--budget-min", type=number(float, at_least=0), default=60.0, help="training budget per model, minutes (default 60; 0: no limit, the full schedule)")
     p.add_argument("--latencies", default="0,100,200,300", help="latencies in ms (default 0,100,200,300)")
     p.add_argument("--split", default="val", help="split to evaluate (default val)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    p.add_argument("--threads", type=number(int, at_least=0), default=0, help="torch threads (0: torch's default)")
     p.add_argument("--models", default="", help="comma list of model names (letvic_small, ...) to restrict to")
     p.add_argument("--preset", default="small", help="model preset of the suite's checkpoints (default small)")
     p.add_argument("--assets", default=None,
                    help="folder of the shipped checkpoints (default: the package's assets/models)")
-    p.add_argument("--visual-frames", type=int, default=8, help="frames in the visual comparison (0: none)")
+    p.add_argument("--visual-frames", type=number(int, at_least=0), default=8, help="frames in the visual comparison (0: none)")
     p.add_argument("--no-progress", action="store_true")
 
 

@@ -12,15 +12,17 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--out", default="demo_out", help="output folder (default demo_out)")
     p.add_argument("--data", default=None, help="an SPD root to use instead of simulating the demo preset")
     p.add_argument("--split", default="val", help="split to track and evaluate (default val)")
-    p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames")
+    p.add_argument("--latency-frames", type=number(int, at_least=0), default=0, help="infrastructure delay k in frames")
     p.add_argument("--letvic", default=None, help="LET-VIC checkpoint (default: the shipped model)")
     p.add_argument("--letv", default=None, help="LET-V checkpoint (default: the shipped model)")
-    p.add_argument("--draw-frames", type=int, default=30, help="frames to draw (0: none)")
-    p.add_argument("--seed", type=int, default=0, help="simulator seed")
+    p.add_argument("--draw-frames", type=number(int, at_least=0), default=30, help="frames to draw (0: none)")
+    p.add_argument("--seed", type=number(int, at_least=0), default=0, help="simulator seed")
     p.add_argument("--device", default="auto")
     p.add_argument("--no-progress", action="store_true")
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     parser.add_argument("--data", required=True, metavar="ROOT",
                         help="V2X-Seq-SPD root (vehicle-side/, infrastructure-side/, cooperative/)")
     parser.add_argument("--split", choices=("train", "val", "test"), default="val",
@@ -29,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="write metrics.json into DIR (default: next to the results file)")
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
+    parser.add_argument("--workers", type=number(int, at_least=1), default=None, metavar="N",
                         help="processes for the devkit's accumulations (default: the CPUs available, "
                              "at most 4); the metrics do not depend on it")
 
@@ -93,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     from letvic.eval.metrics import evaluate, summary_json
     from letvic.eval.protocol import SPD_NUSCENES_V1
     from letvic.eval.results import read_results
+    from letvic.outputs import output_file
 
     from letvic.errors import ConfigError
 
@@ -100,7 +103,15 @@ def run(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else min(4, _cpus_available())
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
+    # checked before any work: the metrics never overwrite the results file (or any other input)
+    out_dir = Path(args.out) if args.out else Path(args.results).resolve().parent
+    flag = "--out" if args.out else "--results (metrics.json goes beside it; give --out)"
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"{flag} {out_dir}: is a file, not a folder")
+    out_file = output_file(out_dir / "metrics.json", flag, inputs=[args.results])
     dataset = open_dataset(args.data, split=args.split)  # V2X-Seq-SPD or V2X-Sim 2.0
+    if len(dataset) == 0:
+        raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to evaluate")
     gt = build_ground_truth((dataset.get(i, load_points=False) for i in range(len(dataset))), protocol)
     results = read_results(args.results, kind=args.kind, known_tokens=gt.sample_tokens, protocol=protocol)
     detection, tracking = evaluate(gt, results, protocol, workers=workers)
@@ -114,9 +125,6 @@ def run(args: argparse.Namespace) -> int:
                          "dropped_bad_size": gt.stats.dropped_bad_size,
                          "renamed_duplicate_track_ids": gt.stats.renamed_duplicate_track_ids},
     })
-    out_dir = Path(args.out) if args.out else Path(args.results).resolve().parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    out_file = out_dir / "metrics.json"
     summary = fixed_tree(summary)  # the values written and printed: letvic.data.precision
     out_file.write_text(json.dumps(summary, indent=2), encoding="utf-8")
 

@@ -10,12 +10,14 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     parser.add_argument("root", help="dataset root: V2X-Seq-SPD (vehicle-side/, infrastructure-side/, cooperative/) "
                                      "or V2X-Sim 2.0 (<version>/ tables, sweeps/)")
     parser.add_argument("--split", choices=("train", "val", "test"), default=None,
                         help="only the sequences of this split (SPD: cooperative-split-data-spd.json; "
                              "V2X-Sim: LET-VIC's 50/20/30 scene split)")
-    parser.add_argument("--latency-frames", type=int, default=0, metavar="K",
+    parser.add_argument("--latency-frames", type=number(int, at_least=0), default=0, metavar="K",
                         help="infrastructure delay in frames (default 0: synchronous pairs)")
     parser.add_argument("--latency-convention", choices=("dair", "letvic"), default="letvic",
                         help="dair: infrastructure frame id - K; letvic: the cooperative entry K entries earlier")

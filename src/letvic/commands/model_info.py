@@ -8,11 +8,13 @@ import json
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     parser.add_argument("--preset", default="paper", help="model preset: paper, small or tiny (default paper)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--no-macs", action="store_true", help="skip the MAC count (it runs one forward pass)")
     parser.add_argument("--vehicle-only", action="store_true", help="the LET-V variant (no infrastructure branch)")
-    parser.add_argument("--points", type=int, default=30000, help="points per side of the synthetic frame")
+    parser.add_argument("--points", type=number(int, at_least=1), default=30000, help="points per side of the synthetic frame")
 
 
 def run(args: argparse.Namespace) -> int:

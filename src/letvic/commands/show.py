@@ -8,13 +8,15 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     parser.add_argument("root", help="dataset root: V2X-Seq-SPD or V2X-Sim 2.0 (detected)")
     parser.add_argument("--frame", required=True, metavar="ID",
                         help="vehicle frame id (SPD: e.g. 000009; V2X-Sim: the sample token)")
     parser.add_argument("--out", default=None, metavar="PNG", help="output image (default bev_<ID>.png)")
-    parser.add_argument("--latency-frames", type=int, default=0, metavar="K",
+    parser.add_argument("--latency-frames", type=number(int, at_least=0), default=0, metavar="K",
                         help="use the infrastructure frame K frames late (default 0)")
-    parser.add_argument("--extent", type=float, default=60.0, metavar="M", help="half width of the view (metres)")
+    parser.add_argument("--extent", type=number(float, above=0), default=60.0, metavar="M", help="half width of the view (metres)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,7 +32,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--frame {args.frame}: not a cooperative vehicle frame of {args.root} (ids: {shown})")
     if args.extent <= 0:
         raise ConfigError(f"--extent must be > 0, got {args.extent}")
+    from letvic.outputs import output_file
+
+    out = output_file(args.out or f"bev_{frame_id}.png", "--out")
     frame = dataset[ids.index(frame_id)]
-    out = plot_frame(frame, args.out or f"bev_{frame_id}.png", extent_m=args.extent)
+    out = plot_frame(frame, out, extent_m=args.extent)
     print(f"wrote {out}")
     return 0

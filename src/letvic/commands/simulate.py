@@ -10,32 +10,35 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
     from letvic.sim.config import PRESETS
 
-    parser.add_argument("out", help="output dataset root (created)")
+    parser.add_argument("out", help="output dataset root (created; an existing non-empty one needs --overwrite)")
     parser.add_argument("--preset", choices=PRESETS, default="demo",
                         help="demo: 3 x 6 s (quick); benchmark: 20 x 12 s (CPU training); sparse: 5 Hz, less overlap")
-    parser.add_argument("--sequences", type=int, default=None, metavar="N", help="number of sequences")
-    parser.add_argument("--seconds", type=float, default=None, metavar="T", help="length of each sequence (s)")
-    parser.add_argument("--seed", type=int, default=None, metavar="S", help="master seed (default 0)")
-    parser.add_argument("--frame-rate", type=float, default=None, metavar="HZ", help="sweep rate of both sensors")
-    parser.add_argument("--calib-error-m", type=float, default=None, metavar="X",
+    parser.add_argument("--sequences", type=number(int, at_least=1), default=None, metavar="N", help="number of sequences")
+    parser.add_argument("--seconds", type=number(float, above=0), default=None, metavar="T", help="length of each sequence (s)")
+    parser.add_argument("--seed", type=number(int, at_least=0), default=None, metavar="S", help="master seed (default 0)")
+    parser.add_argument("--frame-rate", type=number(float, above=0), default=None, metavar="HZ", help="sweep rate of both sensors")
+    parser.add_argument("--calib-error-m", type=number(float, at_least=0), default=None, metavar="X",
                         help="scale of the per-sequence translation error of virtuallidar_to_world (m; 0 = none)")
-    parser.add_argument("--calib-error-deg", type=float, default=None, metavar="Y",
+    parser.add_argument("--calib-error-deg", type=number(float, at_least=0), default=None, metavar="Y",
                         help="largest per-sequence yaw error of virtuallidar_to_world (degrees; 0 = none)")
-    parser.add_argument("--system-error-fraction", type=float, default=None, metavar="F",
+    parser.add_argument("--system-error-fraction", type=number(float, at_least=0, at_most=1), default=None, metavar="F",
                         help="share of the error that system_error_offset corrects (0-1)")
-    parser.add_argument("--localization-noise-m", type=float, default=None, metavar="M",
+    parser.add_argument("--localization-noise-m", type=number(float, at_least=0), default=None, metavar="M",
                         help="per-frame noise of the written ego pose (m)")
-    parser.add_argument("--phase-max-ms", type=float, default=None, metavar="MS",
+    parser.add_argument("--phase-max-ms", type=number(float, at_least=0), default=None, metavar="MS",
                         help="largest infrastructure clock phase (ms, default 60)")
-    parser.add_argument("--infra-drop-rate", type=float, default=None, metavar="P",
+    parser.add_argument("--infra-drop-rate", type=number(float, at_least=0, at_most=1), default=None, metavar="P",
                         help="share of infrastructure sweeps lost in transmission (default 0)")
-    parser.add_argument("--min-points", type=int, default=None, metavar="N", help="points needed for a label")
-    parser.add_argument("--vehicle-beams", type=int, default=None, metavar="B", help="vehicle LiDAR beams")
-    parser.add_argument("--infra-beams", type=int, default=None, metavar="B", help="infrastructure LiDAR beams")
+    parser.add_argument("--min-points", type=number(int, at_least=0), default=None, metavar="N", help="points needed for a label")
+    parser.add_argument("--vehicle-beams", type=number(int, at_least=1), default=None, metavar="B", help="vehicle LiDAR beams")
+    parser.add_argument("--infra-beams", type=number(int, at_least=1), default=None, metavar="B", help="infrastructure LiDAR beams")
     parser.add_argument("--pcd-encoding", choices=("binary", "binary_compressed", "ascii"), default="binary")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing non-empty OUT whole (it is removed once the new dataset is complete)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -64,9 +67,22 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+    from pathlib import Path
+
+    from letvic.errors import ConfigError
+    from letvic.outputs import output_dir, replace_dir
     from letvic.sim.simulate import simulate
 
     config = config_from_args(args)
-    summary = simulate(args.out, config, progress=not args.no_progress, pcd_encoding=args.pcd_encoding)
-    print(summary.format())
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"OUT {out}: is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+        raise ConfigError(f"OUT {out}: exists and is not empty; pass --overwrite to replace it whole, or name a new folder")
+    output_dir(out.absolute().parent, "OUT")
+    # written into a temporary sibling and swapped in once complete: a failure leaves OUT as it was
+    summary = replace_dir(out, lambda tmp: simulate(tmp, config, progress=not args.no_progress,
+                                                    pcd_encoding=args.pcd_encoding))
+    print(dataclasses.replace(summary, root=out).format())
     return 0

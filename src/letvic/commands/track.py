@@ -3,7 +3,8 @@
 Example:
   letvic track --checkpoint models/letvic_small.safetensors --data sim/benchmark --split val \
       --latency-frames 2 --out results/letvic_200ms.json
-writes results/letvic_200ms.json (tracking) and results/letvic_200ms.detection.json.
+writes results/letvic_200ms.json (tracking) and results/letvic_200ms.detection.json, together (each
+to a temporary first, renamed once both are written).
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--checkpoint", required=True, help="weights file written by letvic train (.safetensors)")
     p.add_argument("--data", required=True, help="SPD root")
     p.add_argument("--split", default="val", help="train, val, test or all (default val)")
-    p.add_argument("--latency-frames", type=int, default=0, help="infrastructure delay k in frames (default 0)")
+    p.add_argument("--latency-frames", type=number(int, at_least=0), default=0, help="infrastructure delay k in frames (default 0)")
     p.add_argument("--latency-convention", default="letvic", choices=["letvic", "dair"])
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="tracking.KEY=VALUE",
@@ -34,6 +37,25 @@ def detection_path(tracking_path):
     return p.with_name(p.stem + ".detection" + (p.suffix or ".json"))
 
 
+def write_result_pair(out, tracking, detection):
+    """Write the tracking results file ``out`` and its detection twin together (temporaries renamed last:
+    a failure leaves neither new file). Returns the two paths."""
+    from letvic.eval.results import write_results
+    from letvic.outputs import write_together
+
+    return write_together([(out, lambda tmp: write_results(tmp, tracking)),
+                           (detection_path(out), lambda tmp: write_results(tmp, detection))])
+
+
+def check_outputs(out, inputs=()):
+    """``--out`` and its detection twin checked before any work (not a folder, not under a file, not an input)."""
+    from letvic.outputs import output_file
+
+    out = output_file(out, "--out", inputs)
+    output_file(detection_path(out), "--out (its .detection.json twin)", inputs)
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     from letvic.data.latency import LatencyConvention
     from letvic.data.formats import open_dataset
@@ -41,16 +63,17 @@ def run(args: argparse.Namespace) -> int:
     from letvic.engine.inference import track_dataset
     from letvic.engine.inference import with_tracking_overrides
     from letvic.engine.trainer import load_model
-    from letvic.eval.results import results_from_predictions, write_results
+    from letvic.eval.results import results_from_predictions
 
     device = pick_device(args.device)
+    out = check_outputs(args.out, inputs=[args.checkpoint])
     model = with_tracking_overrides(load_model(args.checkpoint, device), args.overrides)
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
                       latency_convention=LatencyConvention.parse(args.latency_convention))
     run_ = track_dataset(model, ds, progress=not args.no_progress)
-    tracking = write_results(args.out, results_from_predictions(run_.tracking, "tracking"))
-    detection = write_results(detection_path(args.out), results_from_predictions(run_.detection, "detection"))
+    tracking, detection = write_result_pair(out, results_from_predictions(run_.tracking, "tracking"),
+                                            results_from_predictions(run_.detection, "detection"))
     print(f"tracked {run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on "
           f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}; "
           f"frames capped at the protocol's box limit: {run_.capped_frames}")

@@ -14,6 +14,8 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from letvic.arguments import number
+
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--model", default="letvic", choices=["letvic", "pointpillars"],
                    help="what to train: LET-VIC / LET-V, or the PointPillars baseline (default letvic)")
@@ -26,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key, e.g. epochs=5, model.encoder.cec=predicted (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    p.add_argument("--stop-after", type=int, default=None, metavar="STEPS",
+    p.add_argument("--stop-after", type=number(int, at_least=0), default=None, metavar="STEPS",
                    help="checkpoint and stop after this many steps of this call (resume later)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -47,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
                               "LET-V: --set model.use_infrastructure=false)")
         out = Path(args.out or f"runs/{args.preset}")
         cfg = TrainConfig.for_preset(args.preset, args.overrides)
+    from letvic.outputs import output_dir
+
+    output_dir(out, "--out")
     result = train(args.data, out, cfg, resume=args.resume, progress=not args.no_progress, stop_after=args.stop_after)
     last = f"{result.losses[-1]:.4f}" if result.losses else "n/a"
     print(f"trained {result.steps} steps in {result.seconds:.0f} s (this call); last loss {last}; run folder {out}")

@@ -55,7 +55,8 @@ def read_json(path: str | Path) -> Any:
     """Load a JSON file.
 
     Raises:
-        DataFormatError: the file is missing, unreadable or not valid JSON (with the line and column).
+        DataFormatError: the file is missing, unreadable, not UTF-8, nested too deeply, or not valid
+            JSON (with the line and column).
     """
     path = Path(path)
     try:
@@ -65,8 +66,12 @@ def read_json(path: str | Path) -> Any:
         raise DataFormatError(path, "file does not exist") from None
     except json.JSONDecodeError as exc:
         raise DataFormatError(path, f"malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataFormatError(path, f"cannot read file ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise DataFormatError(path, f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    except RecursionError:
+        raise DataFormatError(path, "JSON nested too deeply to parse") from None
+    except OSError as exc:
+        raise DataFormatError(path, f"cannot read file ({exc.strerror or exc})") from None
 
 
 def write_json(path: str | Path, obj: Any) -> None:

@@ -5,6 +5,11 @@ A checkpoint is a folder-free pair of files written atomically (temporary file +
 - ``NAME.safetensors``: the model's state dict plus a JSON metadata string (config, step, metrics).
 - ``NAME.state.pt`` (optional, training only): optimiser, scheduler, RNG states and data position,
   loaded with ``torch.load(weights_only=True)`` so it cannot execute code either.
+
+Reading validates: a floating-point tensor holding NaN or inf is refused naming the file and the
+tensor (a diverged or corrupted checkpoint would otherwise track nothing, silently), and
+:func:`check_state_dict` names a missing, unexpected or mis-shaped tensor before a model loads it.
+Every error is a one-line :class:`~letvic.errors.DataFormatError` naming the file.
 """
 
 from __future__ import annotations
@@ -45,6 +50,19 @@ def save_weights(path: str | Path, state_dict: dict[str, torch.Tensor], metadata
     _atomic_write(path, lambda tmp: save_file(tensors, tmp, metadata={"letvic": json.dumps(metadata)}))
 
 
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0][:200] if lines else ''}"
+
+
+def _check_finite(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    for name, tensor in tensors.items():
+        if (tensor.is_floating_point() or tensor.is_complex()) and not bool(torch.isfinite(tensor).all()):
+            bad = int((~torch.isfinite(tensor)).sum())
+            raise DataFormatError(path, f"tensor holds {bad} NaN / inf value(s) of {tensor.numel()} "
+                                  "(diverged or corrupted weights)", field=name)
+
+
 def _read(path: str | Path, with_tensors: bool) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
@@ -53,22 +71,51 @@ def _read(path: str | Path, with_tensors: bool) -> tuple[dict[str, torch.Tensor]
         with safe_open(str(path), framework="pt", device="cpu") as f:
             raw = (f.metadata() or {}).get("letvic")
             tensors = {k: f.get_tensor(k) for k in f.keys()} if with_tensors else {}
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise DataFormatError(path, f"not a readable safetensors checkpoint ({exc})") from None
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise DataFormatError(path, f"not a readable safetensors checkpoint ({_first_line(exc)})") from None
     if raw is None:
         raise DataFormatError(path, "no letvic metadata in the checkpoint", field="metadata.letvic")
     try:
         metadata = json.loads(raw)
     except json.JSONDecodeError as exc:
         raise DataFormatError(path, f"metadata is not valid JSON ({exc})", field="metadata.letvic") from None
+    except RecursionError:
+        raise DataFormatError(path, "metadata JSON is nested too deeply", field="metadata.letvic") from None
+    if not isinstance(metadata, dict):
+        raise DataFormatError(path, f"metadata must be a JSON object, got {type(metadata).__name__}",
+                              field="metadata.letvic")
+    _check_finite(path, tensors)
     return tensors, metadata
+
+
+def check_state_dict(path: str | Path, tensors: dict[str, torch.Tensor], model: torch.nn.Module) -> None:
+    """Refuse weights that do not fit ``model``: a missing, unexpected or mis-shaped tensor.
+
+    Raises:
+        DataFormatError: naming the file and the (first) tensor at fault, with the shapes.
+    """
+    own = model.state_dict()
+    missing = [k for k in own if k not in tensors]
+    if missing:
+        more = f" and {len(missing) - 1} more" if len(missing) > 1 else ""
+        raise DataFormatError(path, f"tensor missing from the checkpoint{more} (the model configuration in its "
+                              "metadata needs it)", field=missing[0])
+    unexpected = [k for k in tensors if k not in own]
+    if unexpected:
+        more = f" and {len(unexpected) - 1} more" if len(unexpected) > 1 else ""
+        raise DataFormatError(path, f"tensor the model does not have{more}", field=unexpected[0])
+    for name, value in own.items():
+        if tuple(tensors[name].shape) != tuple(value.shape):
+            raise DataFormatError(path, f"tensor has shape {tuple(tensors[name].shape)}, the model's is "
+                                  f"{tuple(value.shape)}", field=name)
 
 
 def load_weights(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """Read a weights file written by :func:`save_weights`: (state dict on CPU, metadata).
 
     Raises:
-        DataFormatError: if the file is missing, not a safetensors file, or lacks letvic metadata.
+        DataFormatError: if the file is missing, not a safetensors file, lacks letvic metadata, or a
+            floating-point tensor holds NaN / inf (the tensor is named).
     """
     return _read(path, with_tensors=True)
 
@@ -147,4 +194,4 @@ def load_training_state(path: str | Path) -> dict[str, Any]:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt / unsafe pickles
-        raise DataFormatError(path, f"unreadable training state ({type(exc).__name__}: {exc})") from None
+        raise DataFormatError(path, f"unreadable training state ({_first_line(exc)})") from None

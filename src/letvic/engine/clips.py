@@ -20,7 +20,7 @@ from letvic.data.latency import LatencyConvention
 from letvic.data.formats import open_dataset
 from letvic.data.structures import Clip
 from letvic.engine.augment import AugmentConfig, augment_clip
-from letvic.errors import ConfigError
+from letvic.errors import ConfigError, LetvicError
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,39 @@ class ClipDataset(torch.utils.data.Dataset):
         k = int(rng.choice(sorted(self.readers)))
         clip = self.readers[k].clip(seq, start, self.config.length)
         return augment_clip(clip, self.config.augment, rng)
+
+
+@dataclass(frozen=True)
+class LoadFailure:
+    """A clip that could not be read: the :class:`~letvic.errors.LetvicError` it raised, carried out of a
+    DataLoader worker as data so that the main process re-raises it as itself (torch would wrap it in
+    a worker traceback)."""
+
+    error: LetvicError
+
+
+class ReportingClips(torch.utils.data.Dataset):
+    """``dataset`` with a bad-input error of a clip returned as a :class:`LoadFailure` instead of raised
+    (anything else still raises); the training loop re-raises it with :func:`raise_failure`."""
+
+    def __init__(self, dataset: ClipDataset) -> None:
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, index: int) -> Clip | LoadFailure:
+        try:
+            return self.dataset[index]
+        except LetvicError as exc:
+            return LoadFailure(exc)
+
+
+def raise_failure(item: Clip | LoadFailure) -> Clip:
+    """``item``, or its error raised when it is a :class:`LoadFailure`."""
+    if isinstance(item, LoadFailure):
+        raise item.error
+    return item
 
 
 def first_item(batch: list[Clip]) -> Clip:

@@ -37,15 +37,28 @@ def pick_device(requested: str | None = None, local_rank: int = 0) -> torch.devi
     """The device to run on: ``requested`` ("cpu", "cuda", "cuda:1") or CUDA when available, else CPU.
 
     Raises:
-        ValueError: if CUDA is requested but not available.
+        ConfigError: (a ``ValueError``) naming ``--device``, for a name torch does not know ("gpu0"), a
+            device type other than cpu / cuda, CUDA when it is not available, or a CUDA index beyond
+            the GPUs present.
     """
+    from letvic.errors import ConfigError
+
     if requested is None or requested == "auto":
         return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
-    device = torch.device(requested)
+    try:
+        device = torch.device(requested)
+    except (RuntimeError, ValueError, TypeError):
+        raise ConfigError(f"--device {requested!r}: not a device name; expected auto, cpu, cuda or cuda:N") from None
+    if device.type not in ("cpu", "cuda"):
+        raise ConfigError(f"--device {requested!r}: letvic runs on cpu or cuda; expected auto, cpu, cuda or cuda:N")
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {requested!r} requested but CUDA is not available")
+        raise ConfigError(f"--device {requested!r}: device {requested!r} requested but CUDA is not available "
+                          "(use --device cpu or auto)")
     if device.type == "cuda" and device.index is None:
         device = torch.device(f"cuda:{local_rank}")
+    if device.type == "cuda" and device.index >= torch.cuda.device_count():
+        raise ConfigError(f"--device {requested!r}: this machine has {torch.cuda.device_count()} CUDA device(s) "
+                          f"(cuda:0 to cuda:{torch.cuda.device_count() - 1})")
     return device
 
 

@@ -27,14 +27,14 @@ from tqdm.auto import tqdm
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.formats import open_dataset
-from letvic.engine.checkpoint import (earlier_stages, init_from_name, load_metadata, load_training_state,
-                                     load_weights, save_training_state, save_weights)
-from letvic.engine.clips import ClipConfig, ClipDataset, first_item
+from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_from_name, load_metadata,
+                                     load_training_state, load_weights, save_training_state, save_weights)
+from letvic.engine.clips import ClipConfig, ClipDataset, ReportingClips, first_item, raise_failure
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
 from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler
 from letvic.engine.run_log import RunLog
-from letvic.errors import ConfigError, LetvicError
+from letvic.errors import ConfigError, DataFormatError, LetvicError
 from letvic.models.config import ModelConfig, preset
 from letvic.models.criterion import ClipMatcher
 from letvic.models.letvic import LETVIC
@@ -233,15 +233,32 @@ def _set_rng_state(state: dict) -> None:
 
 
 def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
-    """A model from a weights file written by training (its config travels in the metadata)."""
+    """A model from a weights file written by training (its config travels in the metadata).
+
+    Raises:
+        DataFormatError: an unreadable file, NaN / inf weights, a model configuration that does not
+            parse, or a missing / unexpected / mis-shaped tensor (each named).
+        ConfigError: a PointPillars checkpoint, or metadata without a model configuration.
+    """
     tensors, meta = load_weights(path)
     if meta.get("architecture") == Architecture.POINTPILLARS.value:
         raise ConfigError(f"{path}: a PointPillars detector checkpoint; track with it via `letvic baseline --detector`")
     if "model" not in meta:
         raise ConfigError(f"{path}: checkpoint metadata has no 'model' configuration")
-    model = LETVIC(from_dict(ModelConfig, meta["model"]))
+    try:
+        cfg = from_dict(ModelConfig, meta["model"])
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:  # ConfigError is a ValueError
+        raise DataFormatError(path, f"invalid model configuration ({_first_line(exc)})",
+                              field="metadata.letvic.model") from None
+    model = LETVIC(cfg)
+    check_state_dict(path, tensors, model)
     model.load_state_dict(tensors)
     return model.to(device)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0][:200] if lines else type(exc).__name__
 
 
 @dataclass
@@ -292,6 +309,27 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
     return out
 
 
+def _resumable_config(out: Path) -> TrainConfig:
+    """The saved configuration of run folder ``out``, checked to be resumable (its last checkpoint pair exists).
+
+    Raises:
+        ConfigError: nothing to resume (no config.json), or the run stopped before its first checkpoint.
+        DataFormatError: config.json is unreadable or not a TrainConfig.
+    """
+    saved = out / "config.json"
+    if not saved.is_file():
+        raise ConfigError(f"--resume: {saved} not found (nothing to resume in {out})")
+    try:
+        cfg = from_dict(TrainConfig, json.loads(saved.read_text(encoding="utf-8")))
+    except (ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:  # JSONDecodeError, ConfigError
+        raise DataFormatError(saved, f"not a training configuration ({_first_line(exc)})") from None
+    missing = [name for name in ("last.safetensors", "last.state.pt") if not (out / name).is_file()]
+    if missing:
+        raise ConfigError(f"--resume: {out} has no {' / '.join(missing)}: the run stopped before its first checkpoint "
+                          f"(written every {cfg.checkpoint_every} steps); start it again without --resume")
+    return cfg
+
+
 def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = False, progress: bool = True,
           stop_after: int | None = None) -> TrainResult:
     """Train on ``data`` (an SPD root) into run folder ``out``.
@@ -304,10 +342,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     data, out = Path(data), Path(out)
     info: DistInfo = init_distributed(cfg.device)
     if resume:
-        saved = out / "config.json"
-        if not saved.is_file():
-            raise ConfigError(f"--resume: {saved} not found (nothing to resume in {out})")
-        cfg = from_dict(TrainConfig, json.loads(saved.read_text()))
+        cfg = _resumable_config(out)
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -318,9 +353,11 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.init_from and not resume:
         tensors, init_metadata = load_weights(cfg.init_from)
         try:
-            model.load_state_dict(tensors)
-        except RuntimeError as exc:
-            raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration ({exc})") from None
+            check_state_dict(cfg.init_from, tensors, model)  # names a missing / mis-shaped tensor
+        except DataFormatError as exc:
+            raise ConfigError(f"init_from {cfg.init_from}: weights do not fit this model configuration "
+                              f"(tensor {exc.field}: {exc.message})") from None
+        model.load_state_dict(tensors)
         earlier = earlier_stages(init_metadata)
     if cfg.init_backbone_from and cfg.init_from:
         raise ConfigError("init_from and init_backbone_from exclude each other: init_from already sets every "
@@ -353,8 +390,14 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             earlier = last_training["before"] or {}
         elif cfg.init_from and Path(cfg.init_from).is_file():  # a run started before the trainer recorded it
             earlier = earlier_stages(load_metadata(cfg.init_from))
-        model.load_state_dict(tensors)
+        check_state_dict(out / "last.safetensors", tensors, model)
         st = load_training_state(out / "last.state.pt")
+        if not isinstance(st, dict) or st.get("step") != last_metadata.get("step"):
+            raise DataFormatError(out / "last.state.pt", f"training state at step {st.get('step') if isinstance(st, dict) else '?'} "
+                                  f"does not match last.safetensors at step {last_metadata.get('step')} (a run stopped "
+                                  "between the two writes); start again, or from last.safetensors with --set init_from=...",
+                                  field="step")
+        model.load_state_dict(tensors)
         optimizer.load_state_dict(st["optimizer"])
         scheduler.load_state_dict(st["scheduler"])
         _set_rng_state(st["rng"])
@@ -394,10 +437,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         order = list(sampler)[pos:]
         # a private generator keeps worker seeding off the global RNG, so a resumed run draws the same
         # dropout / query-interaction randomness as an uninterrupted one
-        loader = torch.utils.data.DataLoader(dataset, batch_size=1, sampler=order, collate_fn=first_item,
+        # bad input in a worker comes back as a LoadFailure and is re-raised here as itself
+        loader = torch.utils.data.DataLoader(ReportingClips(dataset), batch_size=1, sampler=order,
+                                             collate_fn=first_item,
                                              num_workers=cfg.num_workers,
                                              generator=torch.Generator().manual_seed(cfg.seed + epoch))
-        for clip in loader:
+        for item in loader:
+            clip = raise_failure(item)
             loss, stats = wrapped(clip)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -16,13 +16,19 @@ at the fixed precision of :mod:`letvic.data.precision`: metres and m/s to 1e-6, 
 to 1e-10, scores to 1e-9.
 
 :func:`read_results` validates every entry and raises :class:`~letvic.errors.DataFormatError`
-naming the file, the entry (``results['000009'][3]``) and the field.
+naming the file, the entry (``results['000009'][3]``) and the field; a score outside [0, 1] is
+refused (the devkit's thresholds assume it). A rotation quaternion whose norm is off 1 by more
+than ``QUATERNION_NORM_TOLERANCE`` is normalised (its yaw would otherwise change with its scale),
+counted in :attr:`Results.normalised_quaternions` and warned about once per file on the
+``letvic.eval`` logger. A file that is not UTF-8, or JSON nested too deeply to parse, is a
+``DataFormatError`` too.
 """
 
 from __future__ import annotations
 
 import enum
 import json
+import logging
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, fields
@@ -35,6 +41,11 @@ from letvic.data.precision import LENGTH_DECIMALS, UNIT_DECIMALS, VALUE_DECIMALS
 from letvic.errors import DataFormatError
 from letvic.eval.protocol import SPD_NUSCENES_V1, EvalProtocol
 from letvic.geometry.boxes import Boxes3D
+
+logger = logging.getLogger("letvic.eval")
+
+#: quaternions whose norm differs from 1 by more than this are normalised (and counted) on reading
+QUATERNION_NORM_TOLERANCE: float = 1e-6
 
 
 class ResultKind(enum.Enum):
@@ -200,11 +211,13 @@ class Results:
         kind: detection or tracking format.
         samples: sample token -> its boxes (frame "world"), in file order.
         meta: the modality flags.
+        normalised_quaternions: boxes of a read file whose rotation was not a unit quaternion (normalised).
     """
 
     kind: ResultKind
     samples: dict[str, SampleBoxes] = field(default_factory=dict)
     meta: ResultsMeta = field(default_factory=ResultsMeta)
+    normalised_quaternions: int = 0
 
     @property
     def num_boxes(self) -> int:
@@ -410,6 +423,7 @@ def parse_results(
     meta = ResultsMeta(**{f.name: bool(meta_raw.get(f.name, getattr(ResultsMeta(), f.name))) for f in fields(ResultsMeta)})
 
     samples: dict[str, SampleBoxes] = {}
+    normalised = 0
     for token, entries in raw.items():
         if known is not None and token not in known:
             raise DataFormatError(
@@ -448,8 +462,12 @@ def parse_results(
                 raise DataFormatError(path, f"{where}: sizes must be > 0, got {[w, l, h]}", field="size")
             size[i] = (l, w, h)
             q = _finite_list(path, where, entry, "rotation", 4)
-            if math.sqrt(sum(v * v for v in q)) < 1e-6:
+            norm = math.sqrt(sum(v * v for v in q))
+            if norm < 1e-6:
                 raise DataFormatError(path, f"{where}: rotation is a zero quaternion", field="rotation")
+            if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+                q = [v / norm for v in q]
+                normalised += 1
             quat[i] = q
             vel[i] = _finite_list(path, where, entry, "velocity", 2)
             cls_name = entry[kind.name_field]
@@ -460,6 +478,8 @@ def parse_results(
                 )
             names.append(cls_name)
             scores[i] = _finite_number(path, where, entry, kind.score_field)
+            if not 0.0 <= scores[i] <= 1.0:
+                raise DataFormatError(path, f"{where}: score {scores[i]!r} is outside [0, 1]", field=kind.score_field)
             if kind is ResultKind.TRACKING:
                 tid = entry["tracking_id"]
                 if isinstance(tid, bool) or not isinstance(tid, (str, int)) or str(tid) == "":
@@ -477,7 +497,10 @@ def parse_results(
                     raise DataFormatError(path, f"{where}: expected a string", field="attribute_name")
         boxes = Boxes3D(center, size, quaternion_to_yaw(quat), vel, "world")
         samples[token] = SampleBoxes(token, boxes, names, scores, ids if kind is ResultKind.TRACKING else None)
-    return Results(kind, samples, meta)
+    if normalised:
+        logger.warning("%s: %d rotation(s) were not unit quaternions and were normalised (field 'rotation')",
+                       path, normalised)
+    return Results(kind, samples, meta, normalised)
 
 
 def read_results(
@@ -492,8 +515,12 @@ def read_results(
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DataFormatError(path, f"cannot read the results file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise DataFormatError(path, f"not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
         payload = json.loads(text)
     except json.JSONDecodeError as exc:
         raise DataFormatError(path, f"not valid JSON: {exc}") from None
+    except RecursionError:
+        raise DataFormatError(path, "JSON nested too deeply to be a results file") from None
     return parse_results(payload, path, kind, known_tokens, protocol)
