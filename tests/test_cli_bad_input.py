@@ -424,3 +424,57 @@ def test_paired_results_are_written_together(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["t.json"]  # no temporaries left
     write_result_pair(out, good, Results(ResultKind.DETECTION))
     assert json.loads(out.read_text())["results"] == {} and detection_path(out).is_file()
+
+
+# ============================================================================ JSON that is not JSON text
+
+@pytest.mark.parametrize("content", [b"\xff\xfe[{}]", b"[" * 200_000 + b"]" * 200_000, b'{"a": ' * 100_000])
+def test_data_info_not_utf8_or_absurdly_nested(root, capsys, content):
+    info = root / "vehicle-side/data_info.json"
+    info.write_bytes(content)
+    _fails(capsys, ["inspect", root], "vehicle-side/data_info.json")
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe{}", b"[" * 200_000 + b"]" * 200_000, b'{"results": ' * 100_000])
+def test_results_not_utf8_or_absurdly_nested(tmp_path, capsys, content):
+    results = tmp_path / "r.json"
+    results.write_bytes(content)
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results, "--out", tmp_path / "m"], "r.json")
+
+
+def test_split_file_not_utf8(root, capsys):
+    (root / "cooperative-split-data-spd.json").write_bytes(b"\x80\x81")
+    _fails(capsys, ["inspect", root, "--split", "val"], "cooperative-split-data-spd.json", "UTF-8")
+
+
+# ============================================================================ 6. results semantics
+
+def _one_box_results(score: float, rotation=(1.0, 0.0, 0.0, 0.0)) -> dict:
+    entry = {"sample_token": "000010", "translation": [1.0, 2.0, 0.5], "size": [1.9, 4.5, 1.6],
+             "rotation": list(rotation), "velocity": [0.0, 0.0], "tracking_id": "1", "tracking_name": "car",
+             "tracking_score": score}
+    return {"meta": {}, "results": {"000010": [entry]}}
+
+
+@pytest.mark.parametrize("score", [1.5, -0.01, 1e9])
+def test_scores_outside_unit_interval_are_refused(tmp_path, capsys, score):
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps(_one_box_results(score)))
+    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results, "--out", tmp_path / "m"],
+           "r.json", "results['000010'][0]", "tracking_score", "[0, 1]")
+
+
+def test_non_unit_quaternions_are_normalised_and_counted(tmp_path, caplog):
+    from letvic.eval.results import parse_results, quaternion_to_yaw
+
+    yaw = 0.7
+    unit = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    scaled = tuple(3.0 * v for v in unit)
+    with caplog.at_level("WARNING", logger="letvic.eval"):
+        got = parse_results(_one_box_results(0.5, scaled), tmp_path / "r.json")
+    assert got.normalised_quaternions == 1
+    assert float(got.samples["000010"].boxes.yaw[0]) == pytest.approx(yaw, abs=1e-12)
+    assert float(quaternion_to_yaw(np.array([scaled]))[0]) != pytest.approx(yaw, abs=1e-3)  # what it would have read
+    assert any("r.json" in r.getMessage() and "normalised" in r.getMessage() for r in caplog.records)
+    # unit quaternions (to the written 1e-10) are taken as they are, uncounted
+    assert parse_results(_one_box_results(0.5, unit), tmp_path / "r.json").normalised_quaternions == 0
