@@ -37,40 +37,54 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {first[:200]}"
 
 
-def _header_end(raw: bytes) -> int:
-    """Offset of the first body byte: after the ``DATA`` line (or the 10th header line, as pypcd4 reads)."""
-    pos, lines = 0, 0
+def _header(raw: bytes) -> tuple[list[str], int]:
+    """The header lines (comments and blank lines skipped) and the offset of the first body byte: after
+    the ``DATA`` line, or after the 10th header line, as pypcd4 reads."""
+    pos, lines = 0, []
     while pos < len(raw):
         end = raw.find(b"\n", pos)
         end = len(raw) if end < 0 else end + 1
-        line = raw[pos:end].strip()
+        line = raw[pos:end].decode("utf-8").strip()
         pos = end
-        if not line or line.startswith(b"#"):
+        if not line or line.startswith("#"):
             continue
-        lines += 1
-        if line.startswith(b"DATA") or lines >= 10:
+        lines.append(line)
+        if line.startswith("DATA") or len(lines) >= 10:
             break
-    return pos
+    return lines, pos
 
 
-def _check_body(path: Path, raw: bytes, cloud) -> None:
-    """Refuse a header that lies about its body (see the module docstring)."""
-    meta = cloud.metadata
+#: most values (sum of COUNT) a point may have: a larger header field is corrupt, not a point layout
+_MAX_VALUES_PER_POINT = 4096
+
+#: largest ratio of uncompressed to compressed size LZF can reach (a 3-byte back reference copies at most
+#: 264 bytes; the bound is rounded up)
+_LZF_MAX_RATIO = 100
+
+
+def _check_body(path: Path, raw: bytes, meta, row: int, start: int) -> None:
+    """Refuse a header that lies about its body (see the module docstring), before anything is decoded: a
+    lying POINTS or size field must not make the decoder allocate for it."""
     points = int(meta.points)
+    if points < 0:
+        raise DataFormatError(path, f"PCD header has POINTS {points}", field="POINTS")
     if int(meta.width) * int(meta.height) != points:
         raise DataFormatError(path, f"PCD header has WIDTH {meta.width} x HEIGHT {meta.height} = "
                               f"{int(meta.width) * int(meta.height)}, but POINTS {points}", field="POINTS")
     if points == 0:
         return
-    body = len(raw) - _header_end(raw)
-    row = cloud.pc_data.dtype.itemsize
+    body = len(raw) - start
     encoding = str(getattr(meta.data, "value", meta.data))
     if encoding == "binary":
+        if body < points * row:
+            raise DataFormatError(path, f"PCD header promises {points} points but the file holds {body // row} "
+                                  "(truncated?)", field="POINTS")
         if body - points * row >= row:
             raise DataFormatError(path, f"PCD header promises {points} points but the binary body holds "
                                   f"{body // row} rows ({body} bytes of {row}-byte rows)", field="POINTS")
-    elif encoding.startswith("binary"):  # binary_compressed
-        start = _header_end(raw)
+    elif encoding != "ascii":  # binary_compressed
+        if body < 8:
+            raise DataFormatError(path, "compressed PCD body is shorter than its 8-byte size fields", field="DATA")
         compressed, uncompressed = struct.unpack("II", raw[start:start + 8])
         if uncompressed != points * row:
             raise DataFormatError(path, f"compressed PCD body unpacks to {uncompressed} bytes, but POINTS {points} "
@@ -78,6 +92,9 @@ def _check_body(path: Path, raw: bytes, cloud) -> None:
         if not 0 <= body - 8 - compressed < _COMPRESSED_SLACK:
             raise DataFormatError(path, f"compressed PCD body holds {body - 8} bytes after its size fields, but "
                                   f"they announce {compressed}", field="DATA")
+        if uncompressed > _LZF_MAX_RATIO * compressed + 1024:
+            raise DataFormatError(path, f"compressed PCD body of {compressed} bytes cannot unpack to {uncompressed}",
+                                  field="DATA")
 
 
 def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
@@ -88,13 +105,13 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
 
     Returns:
         ``(points, num_dropped)``: points (N, 4) float32 x, y, z (metres), intensity; ``num_dropped``
-        the number of rows whose x, y or z was NaN / inf and that were removed.
+        the number of rows whose x, y, z or intensity was NaN / inf and that were removed.
 
     Raises:
-        DataFormatError: the file is missing, has no x / y / z field, or its data section is
-            truncated or cannot be decoded.
+        DataFormatError: the file is missing, has no x / y / z field, its header disagrees with its
+            body, or its data section is truncated or cannot be decoded.
     """
-    from pypcd4 import PointCloud
+    from pypcd4 import MetaData, PointCloud
 
     path = Path(path)
     if not path.is_file():
@@ -103,6 +120,19 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
         raw = path.read_bytes()
     except OSError as exc:
         raise DataFormatError(path, f"cannot read PCD file ({exc.strerror or exc})") from None
+    try:
+        lines, start = _header(raw)
+        meta = MetaData.parse_header(lines)
+        counts = [int(c) for c in meta.count]
+        if min(counts, default=1) < 1 or sum(counts) > _MAX_VALUES_PER_POINT:
+            raise DataFormatError(path, f"PCD header has COUNT {counts}; expected 1 to {_MAX_VALUES_PER_POINT} "
+                                  "values per point", field="COUNT")
+        row = meta.build_dtype().itemsize
+    except DataFormatError:
+        raise
+    except Exception as exc:  # pypcd4 raises ValueError / KeyError / pydantic errors; UnicodeDecodeError
+        raise DataFormatError(path, f"cannot parse PCD header ({_one_line(exc)})") from None
+    _check_body(path, raw, meta, row, start)
     try:
         cloud = PointCloud.from_fileobj(io.BytesIO(raw))
     except Exception as exc:  # pypcd4 raises ValueError / RuntimeError / KeyError / pydantic / lzf errors
@@ -113,10 +143,6 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
         got = 0 if data is None else data.shape[0]
         raise DataFormatError(path, f"PCD header promises {expected} points but the file holds {got} (truncated?)",
                               field="POINTS")
-    try:
-        _check_body(path, raw, cloud)
-    except struct.error:
-        raise DataFormatError(path, "compressed PCD body is shorter than its 8-byte size fields", field="DATA") from None
     names = data.dtype.names or ()
     for name in ("x", "y", "z"):
         if name not in names:
