@@ -172,3 +172,21 @@ def test_parse_errors_are_one_line(tmp_path):
     with pytest.raises(DataFormatError) as err:
         read_pcd(path)
     assert "\n" not in str(err.value) and str(path) in str(err.value)
+
+
+@pytest.mark.parametrize("field, value", [(b"COUNT", b"1 1 1 99999999"), (b"POINTS", b"4294967295"),
+                                          (b"WIDTH", b"4294967295")])
+def test_huge_header_fields_are_refused_without_allocating(tmp_path, field, value):
+    """A lying COUNT / POINTS must not make the decoder build 1e8 fields or allocate for 4e9 points."""
+    import time
+
+    path = tmp_path / "huge.pcd"
+    write_pcd(path, _points(30), "binary_compressed")
+    data = _with_header_field(path.read_bytes(), field, value)
+    if field == b"POINTS":
+        data = _with_header_field(data, b"WIDTH", value)
+    path.write_bytes(data)
+    start = time.perf_counter()
+    with pytest.raises(DataFormatError, match=r"huge\.pcd, field '(COUNT|POINTS|DATA)'"):
+        read_pcd(path)
+    assert time.perf_counter() - start < 5.0
