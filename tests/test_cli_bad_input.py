@@ -478,3 +478,24 @@ def test_non_unit_quaternions_are_normalised_and_counted(tmp_path, caplog):
     assert any("r.json" in r.getMessage() and "normalised" in r.getMessage() for r in caplog.records)
     # unit quaternions (to the written 1e-10) are taken as they are, uncounted
     assert parse_results(_one_box_results(0.5, unit), tmp_path / "r.json").normalised_quaternions == 0
+
+
+@pytest.mark.parametrize("setting, names", [
+    ("optim.lr=-1", ["optim.lr", ">= 0"]),
+    ("optim.grad_clip=-0.5", ["optim.grad_clip"]),
+    ("optim.warmup_iters=-3", ["optim.warmup_iters"]),
+    ("checkpoint_every=0", ["checkpoint_every", ">= 1"]),
+    ("log_every=-1", ["log_every"]),
+    ("num_workers=-2", ["num_workers"]),
+    ("time_budget_s=-5", ["time_budget_s"]),
+])
+def test_set_value_out_of_range_is_refused(tmp_path, capsys, setting, names):
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny", "--set", setting], *names)
+    assert not (tmp_path / "r" / "config.json").exists()
+
+
+@pytest.mark.parametrize("setting", ["tracking.birth_score=1.5", "tracking.report_score=-0.1",
+                                     "tracking.max_misses=-1", "tracking.duplicate_radius=-2"])
+def test_set_tracking_value_out_of_range_is_refused(tmp_path, capsys, tiny_checkpoint, setting):
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", tmp_path / "t.json",
+                    "--set", setting], "--set " + setting.split("=")[0], "expected a value")

@@ -32,6 +32,16 @@ class OptimConfig:
     warmup_ratio: float = 1.0 / 3.0
     min_lr_ratio: float = 1e-3
 
+    def __post_init__(self) -> None:
+        from letvic.errors import ConfigError
+
+        for name in ("lr", "weight_decay", "backbone_lr_mult", "grad_clip", "warmup_ratio", "min_lr_ratio"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"optim.{name}: expected a finite number >= 0, got {value!r}")
+        if self.warmup_iters < 0:
+            raise ConfigError(f"optim.warmup_iters: expected an integer >= 0, got {self.warmup_iters!r}")
+
 
 def build_optimizer(named_params: Iterable[tuple[str, torch.nn.Parameter]], cfg: OptimConfig) -> torch.optim.AdamW:
     """AdamW with two parameter groups: backbone (lr x backbone_lr_mult) and the rest."""

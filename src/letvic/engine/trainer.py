@@ -113,6 +113,17 @@ class TrainConfig:
     bf16: bool = False
     device: str = "auto"
 
+    def __post_init__(self) -> None:
+        at_least = {"epochs": 0, "max_iters": 0, "val_every": 0, "val_latency_frames": 0, "checkpoint_every": 1,
+                    "log_every": 1, "num_workers": 0, "budget_probe_steps": 1, "threads": 0, "seed": 0}
+        for name, low in at_least.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"{name}: expected an integer >= {low}, got {value!r}")
+        if not (isinstance(self.time_budget_s, (int, float)) and np.isfinite(self.time_budget_s)
+                and self.time_budget_s >= 0):
+            raise ConfigError(f"time_budget_s: expected a finite number >= 0, got {self.time_budget_s!r}")
+
     @classmethod
     def for_preset(cls, name: str, overrides: list[str] = ()) -> TrainConfig:
         """Defaults for a model preset, then ``--set`` overrides (keys like ``model.decoder.num_queries``)."""
