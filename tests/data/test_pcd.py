@@ -190,3 +190,12 @@ def test_huge_header_fields_are_refused_without_allocating(tmp_path, field, valu
     with pytest.raises(DataFormatError, match=r"huge\.pcd, field '(COUNT|POINTS|DATA)'"):
         read_pcd(path)
     assert time.perf_counter() - start < 5.0
+
+
+def test_a_one_point_ascii_file_reads(tmp_path):
+    path = tmp_path / "one.pcd"
+    write_pcd(path, _points(1), "ascii")
+    assert read_pcd(path).shape == (1, 4)
+    data = path.read_bytes().rstrip(b"\n")  # and without its last newline
+    path.write_bytes(data)
+    assert read_pcd(path).shape == (1, 4)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import io
 import struct
+import warnings
 
 import numpy as np
 
@@ -134,11 +135,15 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
         raise DataFormatError(path, f"cannot parse PCD header ({_one_line(exc)})") from None
     _check_body(path, raw, meta, row, start)
     try:
-        cloud = PointCloud.from_fileobj(io.BytesIO(raw))
+        with warnings.catch_warnings():  # numpy's "loadtxt: input contained no data": the check below names it
+            warnings.simplefilter("ignore")
+            cloud = PointCloud.from_fileobj(io.BytesIO(raw))
     except Exception as exc:  # pypcd4 raises ValueError / RuntimeError / KeyError / pydantic / lzf errors
         raise DataFormatError(path, f"cannot parse PCD file ({_one_line(exc)})") from None
     expected = int(cloud.metadata.points)
     data = cloud.pc_data
+    if data is not None and data.ndim == 0:  # np.loadtxt of a one-line ascii body
+        data = data.reshape(1)
     if data is None or data.shape[0] != expected:
         got = 0 if data is None else data.shape[0]
         raise DataFormatError(path, f"PCD header promises {expected} points but the file holds {got} (truncated?)",
