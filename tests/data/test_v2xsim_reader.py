@@ -237,3 +237,24 @@ def test_inspect_reports_the_format(capsys):
     assert out["calibration"]["matched_objects"] == 10 and out["calibration"]["median_distance_with_offset"] < 1e-6
     assert main(["inspect", str(FIXTURE)]) == 0
     assert "format                  V2X-Sim 2.0" in capsys.readouterr().out
+
+
+def _shift_roadside_sweep(root: Path, filename: str, counts: int) -> None:
+    path = root / TABLES / "sample_data.json"
+    rows = json.loads(path.read_text())
+    row = next(r for r in rows if filename in r["filename"])
+    row["timestamp"] += counts
+    path.write_text(json.dumps(rows))
+
+
+def test_reversed_roadside_timestamp_is_counted(copy):
+    _shift_roadside_sweep(copy, "LIDAR_TOP_id_0/scene_1_000013.", 2)  # 0.4 s after the vehicle's sweep
+    d = V2XSimDataset(copy)
+    assert d.stats.negative_latency == 1
+    assert V2XSimDataset(FIXTURE).stats.negative_latency == 0
+
+
+def test_absurd_latency_is_an_error(copy):
+    _shift_roadside_sweep(copy, "LIDAR_TOP_id_0/scene_1_000013.", 400)  # 80 s later
+    with pytest.raises(DataFormatError, match=r"sample_data\.json, field 'timestamp': scene scene_1, sample .* -80 s apart"):
+        V2XSimDataset(copy)

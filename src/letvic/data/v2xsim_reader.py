@@ -64,7 +64,7 @@ from letvic.data.latency import (LatencyConvention, PairingStatus, frame_interva
                                  pair_sequence)
 from letvic.data.lidar_bin import read_lidar_bin_with_count
 from letvic.data.spd_calib import read_json
-from letvic.data.spd_reader import ReaderStats
+from letvic.data.spd_reader import MAX_ABS_LATENCY_S, NEGATIVE_LATENCY_WARN_S, ReaderStats
 from letvic.data.sequence_access import SequenceAccess
 from letvic.data.structures import AgentFrame, AgentRole, CooperativeFrame, ObjectLabels
 from letvic.data.v2xsim_tables import Annotation, SweepRecord, V2XSimTables, lidar_channel
@@ -272,12 +272,25 @@ class V2XSimDataset(SequenceAccess):
                     rec = sweeps[(scene.samples[int(pairing.infrastructure_frame)], self.roadside_channel)]
                     self._infra[rec.token] = rec
                     chosen = rec.token
+                    self._check_latency(sample, scene.name, self._seconds(vehicle) - self._seconds(rec))
                 if own is not None:
                     self._infra[own.token] = own
                 self._count_pairing(pairing.status, sample, scene.name, pos, k)
                 self._sequences[scene.name].append(len(self._entries))
                 self._entries.append(V2XSimEntry(sample, scene.name, None if own is None else own.token, chosen,
                                                  pairing.status, k, (0.0, 0.0), pos))
+
+    def _check_latency(self, sample: str, scene: str, latency: float) -> None:
+        """Refuse an absurd latency, count a reversed one (as SPDDataset; docs/data.md "Timestamps")."""
+        if abs(latency) > MAX_ABS_LATENCY_S:
+            raise DataFormatError(self.tables.table_path("sample_data"),
+                                  f"scene {scene}, sample {sample}: the paired vehicle and roadside sweeps are "
+                                  f"{latency:.6g} s apart (|latency| must be <= {MAX_ABS_LATENCY_S:g} s)",
+                                  field="timestamp")
+        if latency < -NEGATIVE_LATENCY_WARN_S:
+            self._count("negative_latency", sample,
+                        message=f"scene {scene}, sample {sample}: the roadside sweep is {-latency:.3f} s later than "
+                                "the vehicle's (a negative latency; reversed timestamps?)")
 
     # ------------------------------------------------------------------ index
     def _seconds(self, rec: SweepRecord) -> float:
