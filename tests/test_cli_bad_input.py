@@ -499,3 +499,12 @@ def test_set_value_out_of_range_is_refused(tmp_path, capsys, setting, names):
 def test_set_tracking_value_out_of_range_is_refused(tmp_path, capsys, tiny_checkpoint, setting):
     _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--out", tmp_path / "t.json",
                     "--set", setting], "--set " + setting.split("=")[0], "expected a value")
+
+
+@pytest.mark.parametrize("command", ["demo", "benchmark"])
+def test_long_commands_check_their_output_folder_first(tmp_path, capsys, command):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    _fails(capsys, [command, "--out", blocker / "out"], "--out", "is a file, not a folder")
+    _fails(capsys, [command, "--out", blocker], "--out", "is a file, not a folder")
+    assert blocker.read_text() == "x"

@@ -47,8 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from letvic.suite.config import ASSETS, Suite, SuiteConfig, parse_latencies
+    from letvic.outputs import output_dir
     from letvic.suite.runner import run_benchmark
 
+    output_dir(args.out, "--out")  # before any work: not a file, not under one
     def path(v):
         return Path(v) if v else None
 

@@ -31,7 +31,9 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from letvic.engine.demo import SHIPPED, DemoConfig, run_demo
+    from letvic.outputs import output_dir
 
+    output_dir(args.out, "--out")  # before any work: not a file, not under one
     models = {"LET-VIC": Path(args.letvic) if args.letvic else SHIPPED["LET-VIC"],
               "LET-V": Path(args.letv) if args.letv else SHIPPED["LET-V"]}
     cfg = DemoConfig(out=Path(args.out), data=Path(args.data) if args.data else None, split=args.split,
