@@ -181,6 +181,20 @@ def record_earlier_stages(path: str | Path, init_from: str | Path, out: str | Pa
     return metadata
 
 
+def save_checkpoint_pair(weights: str | Path, state_dict: dict[str, torch.Tensor], metadata: dict[str, Any],
+                         state_path: str | Path, state: dict[str, Any]) -> None:
+    """Write a weights file and its training state as a pair: both to temporaries first, then renamed one
+    right after the other, so a run killed while writing keeps the previous consistent pair (the
+    resume check of ``letvic.engine.trainer`` names the one-in-a-million kill between the renames)."""
+    from letvic.outputs import write_together
+
+    weights, state_path = Path(weights), Path(state_path)
+    tensors = {k: v.detach().to("cpu").contiguous() for k, v in state_dict.items()}
+    weights.parent.mkdir(parents=True, exist_ok=True)
+    write_together([(state_path, lambda tmp: torch.save(state, tmp)),
+                    (weights, lambda tmp: save_file(tensors, tmp, metadata={"letvic": json.dumps(metadata)}))])
+
+
 def save_training_state(path: str | Path, state: dict[str, Any]) -> None:
     """Atomically write optimiser / scheduler / RNG / data-position state (tensors and plain Python only)."""
     _atomic_write(Path(path), lambda tmp: torch.save(state, tmp))

@@ -28,7 +28,7 @@ from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
 from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_from_name, load_metadata,
-                                     load_training_state, load_weights, save_training_state, save_weights)
+                                     load_training_state, load_weights, save_checkpoint_pair, save_weights)
 from letvic.engine.clips import ClipConfig, ClipDataset, ReportingClips, first_item, raise_failure
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
@@ -428,13 +428,14 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
                           "max_iters": cfg.max_iters, "seconds": round(seconds, 1),
                           "init_from": init_from_name(cfg.init_from) if cfg.init_from else "",
                           "before": earlier}
-            save_weights(path, model.state_dict(),
-                         description | {"preset": cfg.preset, "step": step, "training": provenance})
-            if name == "last":
-                save_training_state(out / "last.state.pt", {
+            metadata = description | {"preset": cfg.preset, "step": step, "training": provenance}
+            if name == "last":  # weights and training state renamed into place together
+                save_checkpoint_pair(path, model.state_dict(), metadata, out / "last.state.pt", {
                     "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(), "rng": _rng_state(),
                     "step": step, "epoch": epoch, "position": pos, "losses": losses, "total": total,
                     "seconds": seconds})
+            else:
+                save_weights(path, model.state_dict(), metadata)
         return path
 
     start_time, done_this_call, val_metrics = time.perf_counter(), 0, None
