@@ -371,3 +371,99 @@ def test_checkpoint_loader_fuzz(tmp_path, data):
 @given(data=checkpoint_inputs)
 def test_checkpoint_loader_fuzz_slow(tmp_path, data):
     _checkpoint_property(tmp_path, data)
+
+
+# ============================================================================ V2X-Sim tables
+
+V2XSIM = Path(__file__).resolve().parent / "fixtures/v2xsim_mini"
+V2XSIM_TABLES = ["v2.0-mini/sample_data.json", "v2.0-mini/sample_annotation.json", "v2.0-mini/ego_pose.json",
+                 "v2.0-mini/calibrated_sensor.json", "v2.0-mini/scene.json", "v2.0-mini/sample.json"]
+V2XSIM_VALID = {name: json.loads((V2XSIM / name).read_text()) for name in V2XSIM_TABLES}
+
+
+@pytest.fixture(scope="module")
+def v2xsim_root(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("fuzz") / "v2xsim"
+    shutil.copytree(V2XSIM, root)
+    return root
+
+
+def _v2xsim_property(root: Path, name: str, data: bytes) -> None:
+    from letvic.data.v2xsim_reader import V2XSimDataset
+
+    path = root / name
+    original = (V2XSIM / name).read_bytes()
+    path.write_bytes(data)
+    try:
+        try:
+            ds = V2XSimDataset(root)
+            for i in range(len(ds)):
+                frame = ds.get(i, load_points=False)
+                assert np.isfinite(frame.gt.boxes.center).all() and np.isfinite(frame.latency_s)
+        except LetvicError as exc:
+            text = str(exc)
+            assert "\n" not in text, text
+            assert str(root) in text, text
+    finally:
+        path.write_bytes(original)
+
+
+v2xsim_inputs = st.sampled_from(V2XSIM_TABLES).flatmap(lambda n: st.tuples(st.just(n), st.one_of(
+    mutated_json(V2XSIM_VALID[n]).map(lambda o: json.dumps(o).encode()),
+    mutated_bytes(json.dumps(V2XSIM_VALID[n]).encode()))))
+
+
+@_fuzz(FUZZ_EXAMPLES)
+@given(case=v2xsim_inputs)
+def test_v2xsim_tables_fuzz(v2xsim_root, case):
+    _v2xsim_property(v2xsim_root, *case)
+
+
+@pytest.mark.slow
+@_fuzz(SLOW_EXAMPLES // 4)
+@given(case=v2xsim_inputs)
+def test_v2xsim_tables_fuzz_slow(v2xsim_root, case):
+    _v2xsim_property(v2xsim_root, *case)
+
+
+# ============================================================================ a run folder's config.json (--resume)
+
+def _train_config_text() -> bytes:
+    from letvic.engine.trainer import TrainConfig
+    from letvic.overrides import to_dict
+
+    return json.dumps(to_dict(TrainConfig.for_preset("tiny"))).encode()
+
+
+TRAIN_CONFIG = _train_config_text()
+
+
+def _train_config_property(tmp: Path, data: bytes) -> None:
+    from letvic.engine.trainer import _resumable_config
+
+    run = tmp / "run"
+    run.mkdir(exist_ok=True)
+    (run / "config.json").write_bytes(data)
+    for name in ("last.safetensors", "last.state.pt"):
+        (run / name).write_bytes(b"")
+    try:
+        _resumable_config(run)
+    except LetvicError as exc:
+        assert "\n" not in str(exc) and str(run) in str(exc), str(exc)
+
+
+train_config_inputs = st.one_of(mutated_json(json.loads(TRAIN_CONFIG)).map(lambda o: json.dumps(o).encode()),
+                                mutated_bytes(TRAIN_CONFIG))
+
+
+@_fuzz(FUZZ_EXAMPLES)
+@given(data=train_config_inputs)
+def test_train_config_fuzz(tmp_path, data):
+    _train_config_property(tmp_path, data)
+
+
+@pytest.mark.slow
+@_fuzz(SLOW_EXAMPLES // 4)
+@given(data=train_config_inputs)
+def test_train_config_fuzz_slow(tmp_path, data):
+    _train_config_property(tmp_path, data)
