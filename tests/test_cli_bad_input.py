@@ -110,12 +110,17 @@ def test_duplicated_cooperative_entry(root, capsys):
     _fails(capsys, ["inspect", root], "cooperative/data_info.json", "[7].vehicle_frame", "listed twice")
 
 
-def test_cooperative_sequence_disagrees_with_vehicle_side(root, capsys):
+@pytest.mark.parametrize("row, claimed, split", [(4, "0000", "train"),  # a val frame claimed by the train sequence
+                                                 (0, "0001", "train"),  # a train frame moved out of train
+                                                 (0, "0001", "val")])  # ... and into val
+def test_cooperative_sequence_disagrees_with_vehicle_side(root, capsys, row, claimed, split):
     info = root / "cooperative/data_info.json"
     rows = _load(info)
-    rows[4]["vehicle_sequence"] = "0000"  # a val frame claimed by the train sequence
+    actual = rows[row]["vehicle_sequence"]
+    rows[row]["vehicle_sequence"] = claimed
     _dump(info, rows)
-    _fails(capsys, ["inspect", root, "--split", "train"], "cooperative/data_info.json", "[4].vehicle_sequence", "0001")
+    _fails(capsys, ["inspect", root, "--split", split], "cooperative/data_info.json", f"[{row}].vehicle_sequence",
+           f"sequence {actual}")
 
 
 def test_split_naming_a_missing_sequence(root, capsys):

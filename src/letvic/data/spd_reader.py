@@ -360,15 +360,16 @@ class SPDDataset(SequenceAccess):
                 raise DataFormatError(path, f"vehicle frame {vid} is listed twice (entries [{first_row[vid]}] and [{i}])",
                                       field=f"[{i}].vehicle_frame")
             first_row[vid] = i
-            if vid not in self._vehicle:
-                raise DataFormatError(path, f"vehicle frame {vid} is not in vehicle-side/{DATA_INFO}",
-                                      field=f"[{i}].vehicle_frame")
-            if self._vehicle[vid].sequence_id != seq:
+            # checked whatever the split: a frame whose sequence disagrees would leak into another split
+            if vid in self._vehicle and self._vehicle[vid].sequence_id != seq:
                 raise DataFormatError(path, f"vehicle_sequence {seq} disagrees with vehicle-side/{DATA_INFO}, which puts "
                                       f"frame {vid} in sequence {self._vehicle[vid].sequence_id}",
                                       field=f"[{i}].vehicle_sequence")
             if keep is not None and seq not in keep:
                 continue
+            if vid not in self._vehicle:
+                raise DataFormatError(path, f"vehicle frame {vid} is not in vehicle-side/{DATA_INFO}",
+                                      field=f"[{i}].vehicle_frame")
             off = row.get("system_error_offset") or {}
             if not isinstance(off, dict):
                 raise DataFormatError(path, "expected {delta_x, delta_y}", field=f"[{i}].system_error_offset")
