@@ -513,3 +513,20 @@ def test_long_commands_check_their_output_folder_first(tmp_path, capsys, command
     _fails(capsys, [command, "--out", blocker / "out"], "--out", "is a file, not a folder")
     _fails(capsys, [command, "--out", blocker], "--out", "is a file, not a folder")
     assert blocker.read_text() == "x"
+
+
+@pytest.mark.parametrize("edit, names", [
+    (lambda m: m["vehicle_pillars"].__setitem__("max_points_per_pillar", None), ["max_points_per_pillar", "None"]),
+    (lambda m: m["tracking"].__setitem__("birth_score", "high"), ["birth_score", "'high'"]),
+    (lambda m: m.__setitem__("encoder", 3), ["encoder"]),
+    (lambda m: m.__setitem__("use_infrastructure", 1), ["use_infrastructure"]),
+])
+def test_checkpoint_with_a_bad_model_configuration_names_it(tmp_path, capsys, tiny_checkpoint, edit, names):
+    from letvic.engine.checkpoint import load_weights, save_weights
+
+    tensors, meta = load_weights(tiny_checkpoint)
+    edit(meta["model"])
+    ckpt = tmp_path / "cfg.safetensors"
+    save_weights(ckpt, tensors, meta)
+    _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"],
+           "cfg.safetensors", "metadata.letvic.model", *names)

@@ -95,8 +95,33 @@ def to_dict(cfg: Any) -> Any:
     return cfg
 
 
+def _scalar_fits(value: Any, tp: Any) -> bool:
+    """Whether a JSON scalar ``value`` may stand for a field of type ``tp`` (an int for a float field too;
+    floats finite). Types other than bool / int / float / str / None and their unions are not checked here."""
+    if typing.get_origin(tp) in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        return any(_scalar_fits(value, a) for a in typing.get_args(tp))
+    if tp is type(None):
+        return value is None
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if tp is str:
+        return isinstance(value, str)
+    return True
+
+
 def from_dict(cls: type, data: dict) -> Any:
-    """Inverse of :func:`to_dict` for a dataclass type ``cls`` (unknown keys raise ConfigError)."""
+    """Inverse of :func:`to_dict` for a dataclass type ``cls``.
+
+    Raises:
+        ConfigError: ``data`` is not a JSON object, has unknown keys, or a scalar of the wrong type
+            (``None`` for an int, a string for a float, a NaN) - naming the class and the key.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{cls.__name__}: expected a JSON object, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
@@ -106,11 +131,15 @@ def from_dict(cls: type, data: dict) -> Any:
     for name, value in data.items():
         tp = hints[name]
         if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{cls.__name__}.{name}: expected a JSON object ({tp.__name__}), got {value!r}")
             kwargs[name] = from_dict(tp, value)
         elif isinstance(value, list):
             kwargs[name] = _parse(",".join(str(v) for v in value), tp, name) if value else ()
         elif isinstance(tp, type) and issubclass(tp, enum.Enum):
             kwargs[name] = tp(value)
         else:
+            if not isinstance(value, (dict, list)) and not _scalar_fits(value, tp):
+                raise ConfigError(f"{cls.__name__}.{name}: expected {getattr(tp, '__name__', tp)}, got {value!r}")
             kwargs[name] = value
     return cls(**kwargs)
