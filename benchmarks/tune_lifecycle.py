@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refresh", help="refresh_radius values (0: off)")
     p.add_argument("--refresh-min", help="refresh_min_m values (metres)")
     p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
+    p.add_argument("--refresh-class", help="refresh_class values: 0 (off), 1 (on)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -47,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     grid = {k: v for k, v in {"birth_score": _values(args.birth), "report_score": _values(args.report),
                               "miss_score": _values(args.miss), "max_misses": _values(args.max_misses),
                               "refresh_radius": _values(args.refresh), "refresh_min_m": _values(args.refresh_min),
-                              "refresh_score": _values(args.refresh_score)}.items()
+                              "refresh_score": _values(args.refresh_score),
+                              "refresh_class": _values(args.refresh_class)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

@@ -189,20 +189,22 @@ def test_a_refreshed_track_reports_and_carries_the_detect_query_box(model):
     assert o2r.scores[0] == o2.scores[0]
 
 
-def test_confirmed_scores_of_the_assignment_are_the_reported_ones(model):
+def test_confirmed_scores_and_classes_of_the_assignment_are_the_reported_ones(model):
     model.eval()
     plain = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0))
 
     class _Confirm:
         def assign(self, candidates, gt):
             a = plain.assign(candidates, gt)
-            return replace(a, scores=torch.full_like(candidates.scores, 0.75))
+            return replace(a, scores=torch.full_like(candidates.scores, 0.75),
+                           labels=torch.full_like(candidates.labels, 1))
 
     with torch.no_grad():
         o1 = model.step(_frame(0.0), model.initial_state(), plain)
         o2 = model.step(_frame(0.1, seed=1), o1.state, _Confirm())
     assert torch.allclose(o2.scores, torch.full_like(o2.scores, 0.75))
     assert torch.allclose(o2.state.scores, torch.full_like(o2.state.scores, 0.75))
+    assert (o2.labels == 1).all() and (o2.state.labels == 1).all()
 
 
 def test_bf16_autocast_runs(model):

@@ -165,3 +165,15 @@ def test_refresh_score_never_lowers_a_track_score():
     c.boxes = _car_boxes([0.0, 0.5])
     a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True)).assign(c)
     assert a.box_from.tolist() == [1, 1] and torch.allclose(a.scores, torch.tensor([0.8, 0.5]))
+
+
+def test_refresh_class_takes_a_detection_of_another_class_and_reports_its_class():
+    # the carried query reads class 1 while the detection on the same object reads class 0
+    c = _cands([0.2, 0.9], [True, False], [7, -1], [0, 0])
+    c.boxes = _car_boxes([0.0, 0.5])
+    c.labels = torch.tensor([1, 0])
+    same = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True)).assign(c)
+    assert same.box_from.tolist() == [0, 1] and same.labels is None and same.ids.tolist() == [7, 10]
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True, refresh_class=True)).assign(c)
+    assert a.box_from.tolist() == [1, 1] and a.ids.tolist() == [7, -1]
+    assert a.labels.tolist() == [0, 0] and a.report.tolist() == [True, False]

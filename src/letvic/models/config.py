@@ -195,7 +195,8 @@ class TrackingConfig:
     detect query of its class that scores >= ``miss_score`` within this fraction of the track box's
     sqrt(l x w), but at least ``refresh_min_m`` metres (small objects drift further than their size);
     that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`). With
-    ``refresh_score`` a refreshed track's score becomes the larger of its own and the detect query's.
+    ``refresh_score`` a refreshed track's score becomes the larger of its own and the detect query's;
+    with ``refresh_class`` the refresh ignores the track's class and the track reports the detection's.
     """
 
     birth_score: float = 0.4
@@ -209,6 +210,7 @@ class TrackingConfig:
     refresh_radius: float = 0.0
     refresh_min_m: float = 0.0
     refresh_score: bool = False
+    refresh_class: bool = False
 
 
 @dataclass(frozen=True)

@@ -270,6 +270,9 @@ class LETVIC(nn.Module):
         if assignment.scores is not None:  # scores confirmed by a refreshing detection
             scores = assignment.scores
             candidates = replace(candidates, scores=scores)
+        if assignment.labels is not None:  # classes taken from a refreshing detection
+            labels = assignment.labels
+            candidates = replace(candidates, labels=labels)
 
         memory = empty = None
         if self.query_interaction.memory_bank is not None:

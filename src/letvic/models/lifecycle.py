@@ -17,7 +17,10 @@ query per track), and that detect query is not born. The track keeps its identit
 reported box and the reference it carries into the next frame are the detect query's. With
 ``refresh_score`` its score (for misses, reporting and the results file) becomes the larger of its own
 and the detect query's: the fresh detection confirms the track, so a track query whose own score sags
-is not left to die (or to linger unreported) while a new identity is born on its object. Why: a track query's reference is advanced by its
+is not left to die (or to linger unreported) while a new identity is born on its object. With
+``refresh_class`` the refresh takes the nearest detect query of any class and the track reports the
+detection's class: a carried query's class can flip (a bicycle's track query read as a traffic cone)
+while the heatmap-born detection on the same object is classified afresh. Why: a track query's reference is advanced by its
 predicted velocity and the decoder barely re-localises it, so its centre error grows from frame to
 frame (docs/training.md "Track-query drift"), while a heatmap-born detect query is placed afresh every
 frame from the sub-cell offset.
@@ -48,22 +51,25 @@ class Lifecycle:
         born = ~is_track & (scores >= cfg.birth_score)
         alive_track = is_track & (_missed(scores, is_track, misses, cfg.miss_score) < cfg.max_misses)
         box_from = None
-        boxes = candidates.boxes
+        boxes, labels = candidates.boxes, candidates.labels
         if cfg.refresh_radius > 0:
             # with refresh_score a refreshed track cannot miss, so every track may take a detection
             box_from = refresh_sources(candidates, is_track if cfg.refresh_score else alive_track,
-                                       cfg.refresh_radius, cfg.miss_score, cfg.refresh_min_m)
+                                       cfg.refresh_radius, cfg.miss_score, cfg.refresh_min_m,
+                                       any_class=cfg.refresh_class)
             refreshed = box_from != torch.arange(len(box_from), device=box_from.device)
             born[box_from[refreshed]] = False
             boxes = boxes[box_from]
             if cfg.refresh_score:  # the detect query's confirmation counts for the track
                 scores = torch.where(refreshed, torch.maximum(scores, scores[box_from]), scores)
+            if cfg.refresh_class:  # the fresh detection's class, not the carried query's
+                labels = labels[box_from]
         # tracks: count misses, die after max_misses consecutive ones
         misses = _missed(scores, is_track, misses, cfg.miss_score)
         alive_track = is_track & (misses < cfg.max_misses)
         if cfg.duplicate_radius > 0:
             cand = (alive_track | born).nonzero().flatten()
-            unique = suppress_duplicates(boxes[cand], candidates.labels[cand], scores[cand],
+            unique = suppress_duplicates(boxes[cand], labels[cand], scores[cand],
                                          cfg.duplicate_radius, priority=is_track[cand])
             dropped = cand[~unique]
             born[dropped] = False
@@ -77,7 +83,8 @@ class Lifecycle:
         ids[is_track & ~alive_track] = -1
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
                                   next_id=candidates.next_id + n_born, box_from=box_from,
-                                  scores=scores if cfg.refresh_score and box_from is not None else None)
+                                  scores=scores if cfg.refresh_score and box_from is not None else None,
+                                  labels=labels if cfg.refresh_class and box_from is not None else None)
 
 
 def _missed(scores: torch.Tensor, is_track: torch.Tensor, misses: torch.Tensor, miss_score: float) -> torch.Tensor:
@@ -88,10 +95,10 @@ def _missed(scores: torch.Tensor, is_track: torch.Tensor, misses: torch.Tensor, 
 
 
 def refresh_sources(candidates: QueryCandidates, tracks_mask: torch.Tensor, radius_factor: float,
-                    min_score: float, min_radius_m: float = 0.0) -> torch.Tensor:
+                    min_score: float, min_radius_m: float = 0.0, any_class: bool = False) -> torch.Tensor:
     """(N,) long: the query whose box each query reports - itself, or for a track of ``tracks_mask``
-    the nearest detect query of its class scoring >= ``min_score`` within
-    ``max(radius_factor x sqrt(l x w), min_radius_m)`` metres of the track's box.
+    the nearest detect query of its class (of any class with ``any_class``) scoring >= ``min_score``
+    within ``max(radius_factor x sqrt(l x w), min_radius_m)`` metres of the track's box.
 
     Greedy over the tracks, best score first; each detect query refreshes at most one track.
     """
@@ -106,7 +113,9 @@ def refresh_sources(candidates: QueryCandidates, tracks_mask: torch.Tensor, radi
     d = torch.cdist(boxes[tracks, :2], boxes[dets, :2])  # (T, D) metres
     size = (boxes[tracks, 3].clamp_min(0) * boxes[tracks, 4].clamp_min(0)).sqrt()
     gate = (radius_factor * size).clamp_min(min_radius_m)
-    ok = (candidates.labels[tracks, None] == candidates.labels[None, dets]) & (d < gate[:, None])
+    ok = d < gate[:, None]
+    if not any_class:
+        ok &= candidates.labels[tracks, None] == candidates.labels[None, dets]
     d = torch.where(ok, d, torch.full_like(d, float("inf"))).cpu()
     for i in range(tracks.numel()):
         j = int(torch.argmin(d[i]))

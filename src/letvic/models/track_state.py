@@ -180,6 +180,8 @@ class IdentityAssignment:
         scores: (N,) the scores the lifecycle judged and reported by, when they differ from the
             queries' own (a refreshed track confirmed by its detection, ``TrackingConfig.refresh_score``),
             else None.
+        labels: (N,) the classes reported, when they differ from the queries' own (a refreshed track
+            reporting its detection's class, ``TrackingConfig.refresh_class``), else None.
     """
 
     ids: Tensor
@@ -191,3 +193,4 @@ class IdentityAssignment:
     loss: FrameLoss | None = None
     box_from: Tensor | None = None
     scores: Tensor | None = None
+    labels: Tensor | None = None
