@@ -530,3 +530,14 @@ def test_checkpoint_with_a_bad_model_configuration_names_it(tmp_path, capsys, ti
     save_weights(ckpt, tensors, meta)
     _fails(capsys, ["track", "--checkpoint", ckpt, "--data", FIXTURE, "--out", tmp_path / "t.json"],
            "cfg.safetensors", "metadata.letvic.model", *names)
+
+
+@pytest.mark.parametrize("value", [9223372036854775296 * 4, "inf", float("nan")])
+def test_huge_informational_label_state_does_not_crash(root, capsys, value):
+    """Found by the fuzz tests: an occluded / truncated state beyond int64 overflowed numpy."""
+    path = root / "cooperative/label/000001.json"
+    labels = _load(path)
+    labels[0]["truncated_state"] = value
+    path.write_text(json.dumps(labels))
+    assert main(["inspect", str(root), "--json"]) == 0
+    capsys.readouterr()

@@ -177,10 +177,13 @@ def _as_float(value: Any, path: Path, fld: str) -> float:
 
 
 def _as_int(value: Any, default: int = 0) -> int:
+    """An informational integer field (occluded / truncated state): ``default`` when it is not a number or
+    does not fit an int64."""
     try:
-        return int(float(value))
-    except (TypeError, ValueError):
+        out = int(float(value))
+    except (TypeError, ValueError, OverflowError):
         return default
+    return out if -2**63 <= out < 2**63 else default
 
 
 def _frame_id(value: Any) -> str | None:
