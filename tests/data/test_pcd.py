@@ -152,9 +152,11 @@ def test_wrong_compressed_size_field_is_an_error(tmp_path):
         path.write_bytes(data[:start] + struct.pack("II", *fields) + data[start + 8:])
         with pytest.raises(DataFormatError, match=r"cs\.pcd"):
             read_pcd(path)
-    path.write_bytes(data + b"\x00" * 64)  # a body longer than its size fields say
-    with pytest.raises(DataFormatError, match=r"cs\.pcd, field 'DATA'"):
+    path.write_bytes(data[:start] + struct.pack("II", compressed + 40, uncompressed) + data[start + 8:])
+    with pytest.raises(DataFormatError, match=r"cs\.pcd, field 'DATA': .*announce"):  # a size field beyond the body
         read_pcd(path)
+    path.write_bytes(data + b"\x00" * 64)  # padding after the compressed block (some writers) is ignored
+    np.testing.assert_allclose(read_pcd(path), _points(300), rtol=1e-6, atol=1e-4)
 
 
 def test_a_valid_file_with_a_trailing_newline_still_reads(tmp_path):

@@ -5,8 +5,9 @@ Parsing is delegated to ``pypcd4``; this module adds the SPD conventions: the fi
 by :func:`read_pcd_with_count`); a missing intensity field reads as 0; a missing, truncated or corrupt
 file raises :class:`letvic.errors.DataFormatError` naming the file, in one line. A header that does not
 describe its body is corrupt too: ``WIDTH x HEIGHT`` other than ``POINTS``, a binary body holding more
-(or fewer) rows than ``POINTS``, a compressed body whose size or uncompressed size disagrees with its
-8-byte size fields. Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
+(or fewer) rows than ``POINTS``, a compressed body shorter than its 8-byte size fields announce or
+whose uncompressed size is not ``POINTS`` rows (bytes after the compressed block, which some writers
+pad with, are ignored). Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
 """
 
 from __future__ import annotations
@@ -26,9 +27,6 @@ from letvic.errors import DataFormatError
 PCD_ENCODINGS: tuple[str, ...] = ("ascii", "binary", "binary_compressed")
 
 _XYZI = ("x", "y", "z", "intensity")
-
-#: bytes a binary_compressed body may carry after its compressed block (padding of some writers)
-_COMPRESSED_SLACK = 16
 
 
 def _one_line(exc: BaseException) -> str:
@@ -90,9 +88,9 @@ def _check_body(path: Path, raw: bytes, meta, row: int, start: int) -> None:
         if uncompressed != points * row:
             raise DataFormatError(path, f"compressed PCD body unpacks to {uncompressed} bytes, but POINTS {points} "
                                   f"x {row}-byte rows need {points * row}", field="DATA")
-        if not 0 <= body - 8 - compressed < _COMPRESSED_SLACK:
+        if body - 8 < compressed:
             raise DataFormatError(path, f"compressed PCD body holds {body - 8} bytes after its size fields, but "
-                                  f"they announce {compressed}", field="DATA")
+                                  f"they announce {compressed} (truncated, or a wrong size field)", field="DATA")
         if uncompressed > _LZF_MAX_RATIO * compressed + 1024:
             raise DataFormatError(path, f"compressed PCD body of {compressed} bytes cannot unpack to {uncompressed}",
                                   field="DATA")
