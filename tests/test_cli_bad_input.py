@@ -406,6 +406,14 @@ def test_simulate_into_a_non_empty_folder_needs_overwrite(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "empty"), "--sequences", "1", "--seconds", "0.3", "--no-progress"]) == 0
 
 
+def test_simulate_onto_the_current_folder_is_refused(tmp_path, capsys, monkeypatch):
+    (tmp_path / "mine.txt").write_text("x")
+    monkeypatch.chdir(tmp_path)
+    _fails(capsys, ["simulate", ".", "--overwrite", "--no-progress"], "current folder")
+    _fails(capsys, ["simulate", "..", "--overwrite", "--no-progress"], "current folder")
+    assert (tmp_path / "mine.txt").read_text() == "x"
+
+
 def test_a_failed_simulate_leaves_no_folder(tmp_path, capsys):
     # a config the simulator refuses once it starts: too many frames for SPD's 6-digit ids
     _fails(capsys, ["simulate", tmp_path / "sim", "--sequences", "5000", "--seconds", "1000", "--no-progress"],

@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"OUT {out}: is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()) and out.resolve() in (Path.cwd().resolve(), *Path.cwd().resolve().parents):
+        raise ConfigError(f"OUT {out}: is the current folder or one above it; name a dataset folder")
     if out.is_dir() and any(out.iterdir()) and not args.overwrite:
         raise ConfigError(f"OUT {out}: exists and is not empty; pass --overwrite to replace it whole, or name a new folder")
     output_dir(out.absolute().parent, "OUT")
