@@ -549,3 +549,15 @@ def test_huge_informational_label_state_does_not_crash(root, capsys, value):
     path.write_text(json.dumps(labels))
     assert main(["inspect", str(root), "--json"]) == 0
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("where, key, named", [("cooperative/data_info.json", "vehicle_frame", "data_info.json"),
+                                               ("vehicle-side/data_info.json", "pointcloud_path", "vehicle-side/00")])
+def test_line_breaks_in_names_keep_the_error_one_line(root, capsys, where, key, named):
+    """Found by the fuzz tests: an id or path with a line break split the message."""
+    info = root / where
+    rows = _load(info)
+    rows[0][key] = "00\n01"
+    _dump(info, rows)
+    line = _fails(capsys, ["inspect", root], named)
+    assert "00\\n01" in line

@@ -52,12 +52,12 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
-    from letvic.errors import LetvicError
+    from letvic.errors import LetvicError, one_line
 
     try:
         return int(args._run(args) or 0)
     except LetvicError as exc:
-        print(f"letvic {args.command}: error: {exc}", file=sys.stderr)
+        print(f"letvic {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 1
     except OSError as exc:
         # the environment refused a write (full disk, quota, read-only or forbidden path): one line naming
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         if exc.errno not in _ENVIRONMENT_ERRNOS:
             raise
         where = exc.filename if exc.filename is not None else "(unknown file)"
-        print(f"letvic {args.command}: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        print(f"letvic {args.command}: error: {one_line(f'{where}: {exc.strerror or exc}')}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"letvic {args.command}: interrupted", file=sys.stderr)

@@ -5,6 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def one_line(text: str) -> str:
+    """``text`` with line breaks shown as ``\\n`` / ``\\r`` (a file name or id read from a file may hold them):
+    an error message stays one line."""
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 class LetvicError(Exception):
     """Base class of user-facing errors (bad input, missing files, misconfiguration)."""
 
@@ -20,7 +26,7 @@ class DataFormatError(LetvicError, ValueError):
         self.field = field
         self.message = message
         where = f"{self.path}" + (f", field {field!r}" if field else "")
-        super().__init__(f"{where}: {message}")
+        super().__init__(one_line(f"{where}: {message}"))
 
     def __reduce__(self):
         # picklable (a DataLoader worker sends it to the main process): rebuilt from its three parts
