@@ -201,3 +201,13 @@ def test_a_one_point_ascii_file_reads(tmp_path):
     data = path.read_bytes().rstrip(b"\n")  # and without its last newline
     path.write_bytes(data)
     assert read_pcd(path).shape == (1, 4)
+
+
+def test_absurd_point_values_are_dropped_and_counted(tmp_path):
+    """A finite value no LiDAR measures (1e30 intensity) would overflow float32 sums in the model."""
+    pts = _points(20)
+    pts[2, 3] = 1e30
+    pts[4, 0] = -3e7
+    write_pcd(tmp_path / "a.pcd", pts)
+    got, dropped = read_pcd_with_count(tmp_path / "a.pcd")
+    assert dropped == 2 and got.shape == (18, 4) and np.abs(got).max() < 1e6

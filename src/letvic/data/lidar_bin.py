@@ -3,9 +3,10 @@
 A sweep is a headerless little-endian float32 array of ``N x 5`` values per point: x, y, z (metres,
 the LiDAR frame), intensity, and a fifth value (nuScenes: the ring index; V2X-Sim 2.0 keeps the
 same layout). letvic reads the first four, as the V2X-Sim tools (``reshape(-1, 5)[:, :4]``) and the
-LET-VIC release (``load_dim=5, use_dim=4``) do. Rows with a non-finite x, y, z or intensity are
-dropped and counted; a missing file, or one whose size is not a whole number of records, is a
-:class:`~letvic.errors.DataFormatError` naming it.
+LET-VIC release (``load_dim=5, use_dim=4``) do. Rows with a non-finite x, y, z or intensity (or one
+beyond ``letvic.data.pcd.MAX_ABS_POINT_VALUE`` in magnitude) are dropped and counted; a missing
+file, or one whose size is not a whole number of records, is a :class:`~letvic.errors.DataFormatError`
+naming it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from letvic.data.pcd import MAX_ABS_POINT_VALUE
 from letvic.data.precision import fixed_points
 from letvic.errors import DataFormatError
 
@@ -34,7 +36,7 @@ def read_lidar_bin_with_count(path: str | Path) -> tuple[np.ndarray, int]:
         raise DataFormatError(path, f"expected {VALUES_PER_POINT} float32 values per point, got {raw.size} values "
                                     f"({path.stat().st_size} bytes): truncated or not a nuScenes-style .bin sweep")
     points = raw.reshape(-1, VALUES_PER_POINT)[:, :4].astype(np.float32)
-    finite = np.isfinite(points).all(axis=1)
+    finite = (np.abs(points) <= MAX_ABS_POINT_VALUE).all(axis=1)  # False for NaN / inf too
     return np.ascontiguousarray(points[finite]), int((~finite).sum())
 
 

@@ -1,10 +1,11 @@
 """PCD point-cloud files (v0.7, as in V2X-Seq-SPD): read to and write from (N, 4) float32 arrays.
 
 Parsing is delegated to ``pypcd4``; this module adds the SPD conventions: the fields are x, y, z
-(metres) and intensity (0-255); rows with a non-finite x, y, z or intensity are dropped (and counted
-by :func:`read_pcd_with_count`); a missing intensity field reads as 0; a missing, truncated or corrupt
-file raises :class:`letvic.errors.DataFormatError` naming the file, in one line. A header that does not
-describe its body is corrupt too: ``WIDTH x HEIGHT`` other than ``POINTS``, a binary body holding more
+(metres) and intensity (0-255); rows with a non-finite x, y, z or intensity, or one beyond
+``MAX_ABS_POINT_VALUE`` (1e6) in magnitude, are dropped (and counted by :func:`read_pcd_with_count`);
+a missing intensity field reads as 0; a missing, truncated or corrupt file raises
+:class:`letvic.errors.DataFormatError` naming the file, in one line. A header that does not describe
+its body is corrupt too: ``WIDTH x HEIGHT`` other than ``POINTS``, a binary body holding more
 (or fewer) rows than ``POINTS``, a compressed body shorter than its 8-byte size fields announce or
 whose uncompressed size is not ``POINTS`` rows (bytes after the compressed block, which some writers
 pad with, are ignored). Written points lie on the 1e-5 grid of :mod:`letvic.data.precision` (then float32).
@@ -27,6 +28,11 @@ from letvic.errors import DataFormatError
 PCD_ENCODINGS: tuple[str, ...] = ("ascii", "binary", "binary_compressed")
 
 _XYZI = ("x", "y", "z", "intensity")
+
+#: a point value beyond this magnitude (metres or intensity) is no measurement (a LiDAR sees < 1 km;
+#: intensities are 0-255 or 0-1) and would overflow float32 sums in the model: its row is dropped and
+#: counted as a non-finite one
+MAX_ABS_POINT_VALUE: float = 1e6
 
 
 def _one_line(exc: BaseException) -> str:
@@ -104,7 +110,8 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
 
     Returns:
         ``(points, num_dropped)``: points (N, 4) float32 x, y, z (metres), intensity; ``num_dropped``
-        the number of rows whose x, y, z or intensity was NaN / inf and that were removed.
+        the number of rows whose x, y, z or intensity was NaN / inf (or beyond ``MAX_ABS_POINT_VALUE``)
+        and that were removed.
 
     Raises:
         DataFormatError: the file is missing, has no x / y / z field, its header disagrees with its
@@ -159,7 +166,7 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
             out[:, col] = column
         else:
             out[:, col] = 0.0
-    finite = np.isfinite(out).all(axis=1)
+    finite = (np.abs(out) <= MAX_ABS_POINT_VALUE).all(axis=1)  # False for NaN / inf too
     dropped = int(expected - np.count_nonzero(finite))
     if dropped:
         out = out[finite]

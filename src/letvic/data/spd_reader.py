@@ -82,7 +82,7 @@ class ReaderStats:
             calibration or label file does not exist.
         zero_size_boxes: label boxes dropped for a zero (or negative) dimension.
         unmapped_types: label boxes dropped because the class mapping does not map their type.
-        nan_points: point rows dropped for a non-finite x, y, z or intensity.
+        nan_points: point rows dropped for a non-finite x, y, z or intensity (or one beyond 1e6 in magnitude).
         latency_rounded: sequences whose frame interval is not a divisor of the requested delay in
             milliseconds, so that the delay applied is the nearest whole frame (``letvic.data.latency``).
         negative_latency: entries whose infrastructure sweep is more than ``NEGATIVE_LATENCY_WARN_S``
