@@ -561,3 +561,17 @@ def test_line_breaks_in_names_keep_the_error_one_line(root, capsys, where, key, 
     _dump(info, rows)
     line = _fails(capsys, ["inspect", root], named)
     assert "00\\n01" in line
+
+
+# ============================================================================ 5. lying PCD headers, at the CLI
+
+@pytest.mark.parametrize("field, value, named", [(b"POINTS", b"1000", "POINTS"), (b"WIDTH", b"1559", "POINTS"),
+                                                 (b"COUNT", b"1 1 1 99999999", "COUNT")])
+def test_lying_pcd_header_is_a_named_error(root, capsys, field, value, named):
+    pcd = root / "vehicle-side/velodyne/000002.pcd"
+    head, sep, body = pcd.read_bytes().partition(b"\nDATA ")
+    lines = [(field + b" " + value) if line.startswith(field + b" ") else line for line in head.split(b"\n")]
+    if field == b"POINTS":
+        lines = [b"WIDTH 1000" if line.startswith(b"WIDTH ") else line for line in lines]
+    pcd.write_bytes(b"\n".join(lines) + sep + body)
+    _fails(capsys, ["show", root, "--frame", "2", "--out", root.parent / "b.png"], "000002.pcd", f"field '{named}'")
