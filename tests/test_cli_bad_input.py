@@ -575,3 +575,9 @@ def test_lying_pcd_header_is_a_named_error(root, capsys, field, value, named):
         lines = [b"WIDTH 1000" if line.startswith(b"WIDTH ") else line for line in lines]
     pcd.write_bytes(b"\n".join(lines) + sep + body)
     _fails(capsys, ["show", root, "--frame", "2", "--out", root.parent / "b.png"], "000002.pcd", f"field '{named}'")
+
+
+def test_tracking_zero_frames_is_an_error(tmp_path, capsys, tiny_checkpoint):
+    _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--split", "test",
+                    "--out", tmp_path / "t.json"], "split 'test'", "no frames")
+    assert not (tmp_path / "t.json").exists()

@@ -55,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
                       latency_convention=LatencyConvention.parse(args.latency_convention))
+    if len(ds) == 0:
+        from letvic.errors import ConfigError
+
+        raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to track")
     frame = TrackingFrame.WORLD if args.tracking_frame == "world" else TrackingFrame.SENSOR
     min_score = DEFAULT_TRACKING_MIN_SCORE if args.min_score is None else args.min_score
     tracker = AB3DMOTConfig(tracking_frame=frame, min_score=min_score)

@@ -71,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
                       latency_convention=LatencyConvention.parse(args.latency_convention))
+    if len(ds) == 0:
+        from letvic.errors import ConfigError
+
+        raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to track")
     run_ = track_dataset(model, ds, progress=not args.no_progress)
     tracking, detection = write_result_pair(out, results_from_predictions(run_.tracking, "tracking"),
                                             results_from_predictions(run_.detection, "detection"))
