@@ -581,3 +581,19 @@ def test_tracking_zero_frames_is_an_error(tmp_path, capsys, tiny_checkpoint):
     _fails(capsys, ["track", "--checkpoint", tiny_checkpoint, "--data", FIXTURE, "--split", "test",
                     "--out", tmp_path / "t.json"], "split 'test'", "no frames")
     assert not (tmp_path / "t.json").exists()
+
+
+@pytest.mark.parametrize("shift_us, kind", [(-250_000, "earlier"), (-100_000, "equal")])
+def test_vehicle_timestamps_out_of_order_are_counted(root, capsys, caplog, shift_us, kind):
+    info = root / "vehicle-side/data_info.json"
+    rows = _load(info)
+    row = next(r for r in rows if r["frame_id"] == "000002")  # 0.1 s after 000001
+    row["pointcloud_timestamp"] = str(int(row["pointcloud_timestamp"]) + shift_us)
+    _dump(info, rows)
+    with caplog.at_level("WARNING", logger="letvic.data"):
+        assert main(["inspect", str(root), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["stats"]["non_increasing_timestamps"] == 1
+    assert any("000002" in r.getMessage() and "not after" in r.getMessage() for r in caplog.records)
+    assert main(["inspect", str(FIXTURE), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stats"]["non_increasing_timestamps"] == 0

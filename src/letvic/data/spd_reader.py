@@ -87,6 +87,8 @@ class ReaderStats:
             milliseconds, so that the delay applied is the nearest whole frame (``letvic.data.latency``).
         negative_latency: entries whose infrastructure sweep is more than ``NEGATIVE_LATENCY_WARN_S``
             later than the vehicle sweep (a negative latency: reversed or shifted timestamps).
+        non_increasing_timestamps: vehicle frames whose timestamp is not after the previous frame's of
+            their sequence in frame-id order (the sequence is ordered by time).
     """
 
     missing_infrastructure_frames: int = 0
@@ -97,6 +99,7 @@ class ReaderStats:
     nan_points: int = 0
     latency_rounded: int = 0
     negative_latency: int = 0
+    non_increasing_timestamps: int = 0
 
 
 @dataclass(frozen=True)
@@ -249,6 +252,7 @@ class SPDDataset(SequenceAccess):
             by_sequence.setdefault(r[1], []).append(r)
         for seq_id in sorted(by_sequence):
             seq_rows = sorted(by_sequence[seq_id], key=lambda r: self._vehicle[r[0]].timestamp)
+            self._check_time_order(seq_id, [r[0] for r in by_sequence[seq_id]])
             if latency_ms is not None:
                 interval_s = frame_interval_s([self._vehicle[r[0]].timestamp for r in seq_rows])
                 k, interval_ms = frames_at_interval(latency_ms, interval_s), 1000.0 * interval_s
@@ -381,6 +385,18 @@ class SPDDataset(SequenceAccess):
             label = self.root / COOPERATIVE_DIR / "label" / f"{vid}.json"
             out.append((vid, seq, _frame_id(row["infrastructure_frame"]), offset, label))
         return out
+
+    def _check_time_order(self, seq_id: str, vehicle_frames: list[str]) -> None:
+        """Count vehicle frames whose timestamp is not after the previous frame's in frame-id order: the
+        reader orders a sequence by time, so such a frame moves (or, with an equal timestamp, gets no
+        velocity from that neighbour)."""
+        by_id = sorted(vehicle_frames, key=lambda f: (len(f), f))
+        for before, frame in zip(by_id, by_id[1:]):
+            t0, t1 = self._vehicle[before].timestamp, self._vehicle[frame].timestamp
+            if t1 <= t0:
+                self._count("non_increasing_timestamps", frame,
+                            message=f"sequence {seq_id}: vehicle frame {frame} has timestamp {t1:.6f} s, not after "
+                                    f"frame {before}'s {t0:.6f} s; frames are ordered by time")
 
     def _check_latency(self, vehicle_frame: str, infrastructure_frame: str | None) -> None:
         """Refuse an absurd latency, count a reversed one (docs/data.md "Timestamps")."""
