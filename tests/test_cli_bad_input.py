@@ -597,3 +597,8 @@ def test_vehicle_timestamps_out_of_order_are_counted(root, capsys, caplog, shift
     assert any("000002" in r.getMessage() and "not after" in r.getMessage() for r in caplog.records)
     assert main(["inspect", str(FIXTURE), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["stats"]["non_increasing_timestamps"] == 0
+
+
+def test_train_set_tracking_value_out_of_range_is_refused(tmp_path, capsys):
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny",
+                    "--set", "model.tracking.birth_score=2"], "model.tracking.birth_score", "[0, 1]")

@@ -66,20 +66,20 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
     model.cfg = apply_overrides(model.cfg, list(overrides))
     for item in overrides:
         key = item.partition("=")[0].strip()
-        _check_tracking_range(key, getattr(model.cfg.tracking, key.split(".", 1)[1], None))
+        check_tracking_range(f"--set {key}", key.rsplit(".", 1)[-1],
+                             getattr(model.cfg.tracking, key.split(".", 1)[1], None))
     return model
 
 
-def _check_tracking_range(key: str, value) -> None:
-    """Refuse a ``tracking.*`` override outside its meaning: scores, probabilities, ratios and IoUs in
-    [0, 1]; radii, distances and counts >= 0."""
-    name = key.rsplit(".", 1)[-1]
+def check_tracking_range(where: str, name: str, value) -> None:
+    """Refuse a ``TrackingConfig`` value outside its meaning (``where`` names it in the message): scores,
+    probabilities, ratios and IoUs in [0, 1]; radii, distances and counts >= 0."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return
     if name.endswith(("_score", "_prob", "_ratio", "_iou")) and not 0.0 <= value <= 1.0:
-        raise ConfigError(f"--set {key}: expected a value in [0, 1], got {value!r}")
+        raise ConfigError(f"{where}: expected a value in [0, 1], got {value!r}")
     if value < 0:
-        raise ConfigError(f"--set {key}: expected a value >= 0, got {value!r}")
+        raise ConfigError(f"{where}: expected a value >= 0, got {value!r}")
 
 
 @torch.no_grad()

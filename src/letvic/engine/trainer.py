@@ -123,6 +123,12 @@ class TrainConfig:
         if not (isinstance(self.time_budget_s, (int, float)) and np.isfinite(self.time_budget_s)
                 and self.time_budget_s >= 0):
             raise ConfigError(f"time_budget_s: expected a finite number >= 0, got {self.time_budget_s!r}")
+        from dataclasses import fields
+
+        from letvic.engine.inference import check_tracking_range
+
+        for f in fields(self.model.tracking):
+            check_tracking_range(f"model.tracking.{f.name}", f.name, getattr(self.model.tracking, f.name))
 
     @classmethod
     def for_preset(cls, name: str, overrides: list[str] = ()) -> TrainConfig:
