@@ -304,7 +304,7 @@ def paper() -> ModelConfig:
 def small() -> ModelConfig:
     """CPU-trainable preset (2 cores, <= 100 ms per frame); see docs/model.md for how it was chosen, and
     docs/training.md "Recipe A/Bs" for its fine map, sub-cell offsets, cell-unit refinement, CO-MOT
-    positives and track refresh."""
+    positives and track refresh (round 7: the refresh gate, score and class rules, birth 0.3, report 0.25)."""
     pillar = dict(pillar_size=(0.8, 0.8), max_points_per_pillar=32, max_pillars_train=6000, max_pillars_test=8000,
                   out_channels=32, bn_momentum=0.1)
     return ModelConfig(
@@ -318,7 +318,9 @@ def small() -> ModelConfig:
         decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
                               ffn_dims=128, fine_bev=True, heatmap_offset=True, refinement=CenterRefinement.CELLS),
         loss=LossConfig(intermediate_tracked_positives=True),
-        tracking=TrackingConfig(duplicate_radius=0.5, refresh_radius=0.5),
+        # the lifecycle both trained small models chose on train (docs/training.md "Round 7")
+        tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
+                                refresh_min_m=3.0, refresh_score=True, refresh_class=True),
     )
 
 
