@@ -63,8 +63,8 @@ def test_resume_refuses_a_state_that_does_not_match_its_weights(tmp_path):
     state = torch.load(out / "last.state.pt", weights_only=True)
     state["step"] = 7  # as if the run died between writing the state and the weights of another step
     torch.save(state, out / "last.state.pt")
-    with pytest.raises(DataFormatError, match=r"last\.state\.pt, field 'step': training state at step 7 does not "
-                                              r"match last\.safetensors at step 1"):
+    with pytest.raises(DataFormatError, match=r"last\.state\.pt, field 'step': training state at step 7 does not match "
+                                              r"last\.safetensors at step 1"):
         train(FIXTURE, out, _cfg(), resume=True, progress=False)
     (out / "last.state.pt").write_bytes(b"\x80\x04garbage")
     with pytest.raises(DataFormatError) as err:

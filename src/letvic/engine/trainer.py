@@ -409,10 +409,11 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             earlier = earlier_stages(load_metadata(cfg.init_from))
         check_state_dict(out / "last.safetensors", tensors, model)
         st = load_training_state(out / "last.state.pt")
-        if not isinstance(st, dict) or st.get("step") != last_metadata.get("step"):
-            raise DataFormatError(out / "last.state.pt", f"training state at step {st.get('step') if isinstance(st, dict) else '?'} "
-                                  f"does not match last.safetensors at step {last_metadata.get('step')} (a run stopped "
-                                  "between the two writes); start again, or from last.safetensors with --set init_from=...",
+        state_step = st.get("step") if isinstance(st, dict) else None
+        if state_step is None or state_step != last_metadata.get("step"):
+            raise DataFormatError(out / "last.state.pt", f"training state at step {state_step} does not match "
+                                  f"last.safetensors at step {last_metadata.get('step')} (the pair was not written "
+                                  "together); start again, or from last.safetensors with --set init_from=...",
                                   field="step")
         model.load_state_dict(tensors)
         optimizer.load_state_dict(st["optimizer"])
