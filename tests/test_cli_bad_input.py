@@ -528,6 +528,7 @@ def test_long_commands_check_their_output_folder_first(tmp_path, capsys, command
     (lambda m: m["tracking"].__setitem__("birth_score", "high"), ["birth_score", "'high'"]),
     (lambda m: m.__setitem__("encoder", 3), ["encoder"]),
     (lambda m: m.__setitem__("use_infrastructure", 1), ["use_infrastructure"]),
+    (lambda m: m["decoder"].__setitem__("num_queries", -3), []),  # parses, but does not build / fit
 ])
 def test_checkpoint_with_a_bad_model_configuration_names_it(tmp_path, capsys, tiny_checkpoint, edit, names):
     from letvic.engine.checkpoint import load_weights, save_weights

@@ -267,7 +267,11 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
     except (ValueError, TypeError, KeyError, AttributeError) as exc:  # ConfigError is a ValueError
         raise DataFormatError(path, f"invalid model configuration ({_first_line(exc)})",
                               field="metadata.letvic.model") from None
-    model = LETVIC(cfg)
+    try:  # a configuration read from the file that parses but does not build (a negative layer count) is bad input
+        model = LETVIC(cfg)
+    except (ValueError, TypeError, RuntimeError, ZeroDivisionError, IndexError) as exc:
+        raise DataFormatError(path, f"its model configuration does not build ({type(exc).__name__}: "
+                              f"{_first_line(exc)})", field="metadata.letvic.model") from None
     check_state_dict(path, tensors, model)
     model.load_state_dict(tensors)
     return model.to(device)
