@@ -81,7 +81,12 @@ def load_detector(path: str | Path, device: torch.device | str = "cpu") -> Point
     except (ValueError, TypeError, KeyError) as exc:  # ConfigError is a ValueError
         raise DataFormatError(path, f"invalid PointPillars configuration ({exc})",
                               field="metadata.letvic.pointpillars") from None
-    model = PointPillars(cfg)
+    try:  # a stored configuration that parses but does not build is bad input too
+        model = PointPillars(cfg)
+    except (ValueError, TypeError, RuntimeError, ZeroDivisionError, IndexError) as exc:
+        raise DataFormatError(path, f"its PointPillars configuration does not build ({type(exc).__name__}: "
+                              f"{str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ''})",
+                              field="metadata.letvic.pointpillars") from None
     check_state_dict(path, tensors, model)  # a missing / mis-shaped tensor is named, in one line
     model.load_state_dict(tensors)
     return model.to(device).eval()
