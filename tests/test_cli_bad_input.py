@@ -603,3 +603,13 @@ def test_vehicle_timestamps_out_of_order_are_counted(root, capsys, caplog, shift
 def test_train_set_tracking_value_out_of_range_is_refused(tmp_path, capsys):
     _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny",
                     "--set", "model.tracking.birth_score=2"], "model.tracking.birth_score", "[0, 1]")
+
+
+@pytest.mark.parametrize("key, value", [("infrastructure_frame", {"id": 1}), ("vehicle_frame", None),
+                                        ("vehicle_sequence", [0]), ("infrastructure_frame", True)])
+def test_cooperative_ids_must_be_ids(root, capsys, key, value):
+    info = root / "cooperative/data_info.json"
+    rows = _load(info)
+    rows[1][key] = value
+    _dump(info, rows)
+    _fails(capsys, ["inspect", root], "cooperative/data_info.json", f"[1].{key}", "expected an id string")

@@ -361,6 +361,10 @@ class SPDDataset(SequenceAccess):
             for key in _COOP_REQUIRED:
                 if key not in row:
                     raise DataFormatError(path, "missing key", field=f"[{i}].{key}")
+                value = row[key]
+                if isinstance(value, bool) or not isinstance(value, (str, int, type(None))) or (
+                        value is None and key != "infrastructure_frame"):
+                    raise DataFormatError(path, f"expected an id string, got {value!r}", field=f"[{i}].{key}")
             seq = str(row["vehicle_sequence"])
             vid = str(row["vehicle_frame"])
             if vid in first_row:
