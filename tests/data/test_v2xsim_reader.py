@@ -57,6 +57,9 @@ def test_split_file_overrides_the_rule(tmp_path):
     split.write_text(json.dumps({"batch_split": {"train": []}}))
     with pytest.raises(DataFormatError, match="batch_split.val"):
         V2XSimDataset(FIXTURE, split="val", split_file=split)
+    split.write_text(json.dumps({"batch_split": {"train": ["scene_5", "scene_77"]}}))  # issue 18: no such scene
+    with pytest.raises(DataFormatError, match=r"split\.json, field 'batch_split\.train': names scene\(s\) \['scene_77'\]"):
+        V2XSimDataset(FIXTURE, split="train", split_file=split)
 
 
 def test_pose_chain_and_timestamps(ds, load_script):

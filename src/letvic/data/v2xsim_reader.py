@@ -309,6 +309,10 @@ class V2XSimDataset(SequenceAccess):
                                       field=f"batch_split.{split}") from None
             if not isinstance(names, list):
                 raise DataFormatError(path, "expected a list of scene names", field=f"batch_split.{split}")
+            unknown = sorted({str(n) for n in names} - {s.name for s in self.tables.scenes})
+            if unknown:
+                raise DataFormatError(path, f"names scene(s) {unknown[:5]} that {self.tables.table_path('scene')} "
+                                      "does not have", field=f"batch_split.{split}")
             return {str(n) for n in names}
         keep = set()
         for i, scene in enumerate(self.tables.scenes):
