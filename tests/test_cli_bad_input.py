@@ -613,3 +613,16 @@ def test_cooperative_ids_must_be_ids(root, capsys, key, value):
     rows[1][key] = value
     _dump(info, rows)
     _fails(capsys, ["inspect", root], "cooperative/data_info.json", f"[1].{key}", "expected an id string")
+
+
+def test_absurd_system_error_offset_is_counted(root, capsys, caplog):
+    info = root / "cooperative/data_info.json"
+    rows = _load(info)
+    rows[2]["system_error_offset"] = {"delta_x": 1e5, "delta_y": 0.0}
+    _dump(info, rows)
+    with caplog.at_level("WARNING", logger="letvic.data"):
+        assert main(["inspect", str(root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stats"]["large_system_error_offsets"] == 1
+    assert any("[2]" in r.getMessage() and "system_error_offset" in r.getMessage() for r in caplog.records)
+    assert main(["inspect", str(FIXTURE), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stats"]["large_system_error_offsets"] == 0

@@ -66,6 +66,8 @@ _LABEL_CACHE_SIZE = 64
 NEGATIVE_LATENCY_WARN_S: float = 0.1
 #: a pairing whose latency (vehicle minus infrastructure timestamp) exceeds this in magnitude (s) is an error
 MAX_ABS_LATENCY_S: float = 60.0
+#: a system_error_offset component beyond this (m) is applied but counted (SPD's are a few metres at most)
+LARGE_SYSTEM_ERROR_OFFSET_M: float = 20.0
 
 
 @dataclass
@@ -89,6 +91,8 @@ class ReaderStats:
             later than the vehicle sweep (a negative latency: reversed or shifted timestamps).
         non_increasing_timestamps: vehicle frames whose timestamp is not after the previous frame's of
             their sequence in frame-id order (the sequence is ordered by time).
+        large_system_error_offsets: cooperative entries whose system_error_offset has a component beyond
+            ``LARGE_SYSTEM_ERROR_OFFSET_M`` (applied as given).
     """
 
     missing_infrastructure_frames: int = 0
@@ -100,6 +104,7 @@ class ReaderStats:
     latency_rounded: int = 0
     negative_latency: int = 0
     non_increasing_timestamps: int = 0
+    large_system_error_offsets: int = 0
 
 
 @dataclass(frozen=True)
@@ -386,6 +391,10 @@ class SPDDataset(SequenceAccess):
                 raise DataFormatError(path, "expected {delta_x, delta_y}", field=f"[{i}].system_error_offset")
             offset = (_as_float(off.get("delta_x", 0.0), path, f"[{i}].system_error_offset.delta_x"),
                       _as_float(off.get("delta_y", 0.0), path, f"[{i}].system_error_offset.delta_y"))
+            if max(abs(offset[0]), abs(offset[1])) > LARGE_SYSTEM_ERROR_OFFSET_M:
+                self._count("large_system_error_offsets", vid,
+                            message=f"{path}: entry [{i}] (vehicle frame {vid}) has a system_error_offset of "
+                                    f"({offset[0]:g}, {offset[1]:g}) m, beyond {LARGE_SYSTEM_ERROR_OFFSET_M:g} m; applied as given")
             label = self.root / COOPERATIVE_DIR / "label" / f"{vid}.json"
             out.append((vid, seq, _frame_id(row["infrastructure_frame"]), offset, label))
         return out
