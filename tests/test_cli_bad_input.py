@@ -626,3 +626,8 @@ def test_absurd_system_error_offset_is_counted(root, capsys, caplog):
     assert any("[2]" in r.getMessage() and "system_error_offset" in r.getMessage() for r in caplog.records)
     assert main(["inspect", str(FIXTURE), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["stats"]["large_system_error_offsets"] == 0
+
+
+def test_train_bad_device_names_the_key(tmp_path, capsys):
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny", "--set", "device=gpu0"],
+           "device 'gpu0'", "expected auto, cpu, cuda or cuda:N")

@@ -33,11 +33,11 @@ class DistInfo:
         return self.world_size > 1
 
 
-def pick_device(requested: str | None = None, local_rank: int = 0) -> torch.device:
+def pick_device(requested: str | None = None, local_rank: int = 0, flag: str = "--device") -> torch.device:
     """The device to run on: ``requested`` ("cpu", "cuda", "cuda:1") or CUDA when available, else CPU.
 
     Raises:
-        ConfigError: (a ``ValueError``) naming ``--device``, for a name torch does not know ("gpu0"), a
+        ConfigError: (a ``ValueError``) naming ``flag`` (``--device``), for a name torch does not know ("gpu0"), a
             device type other than cpu / cuda, CUDA when it is not available, or a CUDA index beyond
             the GPUs present.
     """
@@ -48,21 +48,21 @@ def pick_device(requested: str | None = None, local_rank: int = 0) -> torch.devi
     try:
         device = torch.device(requested)
     except (RuntimeError, ValueError, TypeError):
-        raise ConfigError(f"--device {requested!r}: not a device name; expected auto, cpu, cuda or cuda:N") from None
+        raise ConfigError(f"{flag} {requested!r}: not a device name; expected auto, cpu, cuda or cuda:N") from None
     if device.type not in ("cpu", "cuda"):
-        raise ConfigError(f"--device {requested!r}: letvic runs on cpu or cuda; expected auto, cpu, cuda or cuda:N")
+        raise ConfigError(f"{flag} {requested!r}: letvic runs on cpu or cuda; expected auto, cpu, cuda or cuda:N")
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"--device {requested!r}: device {requested!r} requested but CUDA is not available "
+        raise ConfigError(f"{flag} {requested!r}: device {requested!r} requested but CUDA is not available "
                           "(use --device cpu or auto)")
     if device.type == "cuda" and device.index is None:
         device = torch.device(f"cuda:{local_rank}")
     if device.type == "cuda" and device.index >= torch.cuda.device_count():
-        raise ConfigError(f"--device {requested!r}: this machine has {torch.cuda.device_count()} CUDA device(s) "
+        raise ConfigError(f"{flag} {requested!r}: this machine has {torch.cuda.device_count()} CUDA device(s) "
                           f"(cuda:0 to cuda:{torch.cuda.device_count() - 1})")
     return device
 
 
-def init_distributed(requested_device: str | None = None) -> DistInfo:
+def init_distributed(requested_device: str | None = None, flag: str = "--device") -> DistInfo:
     """Initialise the default process group when launched by torchrun; otherwise a single process.
 
     The backend follows the device: NCCL for CUDA, gloo for CPU.
@@ -70,7 +70,7 @@ def init_distributed(requested_device: str | None = None) -> DistInfo:
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    device = pick_device(requested_device, local_rank)
+    device = pick_device(requested_device, local_rank, flag)
     if world_size > 1 and not dist.is_initialized():
         if device.type == "cuda":
             torch.cuda.set_device(device)

@@ -361,7 +361,7 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
             time-boxed sessions; the run can be resumed later.
     """
     data, out = Path(data), Path(out)
-    info: DistInfo = init_distributed(cfg.device)
+    info: DistInfo = init_distributed(cfg.device, flag="device")  # a TrainConfig key (--set device=...)
     if resume:
         cfg = _resumable_config(out)
     if cfg.threads > 0:
