@@ -40,7 +40,8 @@ def profile(checkpoint: str, data: str, split: str, frames: int, warmup: int) ->
         raise LetvicError(f"{data}: split {split!r} has no sequences")
     indices = sequences[sorted(sequences)[0]][:frames]
     if len(indices) <= warmup:
-        raise LetvicError(f"{data}: the first {split} sequence has {len(indices)} frames, not more than --warmup {warmup}")
+        raise LetvicError(f"{data}: the first {split} sequence has {len(indices)} frames, "
+                          f"not more than --warmup {warmup}")
     seconds: dict[str, float] = defaultdict(float)
     started: dict[str, float] = {}
     timing = [False]

@@ -5,7 +5,8 @@ Tracks the first ``--sequences`` sequences of ``--split`` once per grid point, p
 AMOTA first) and, with ``--write OUT``, a copy of the checkpoint whose metadata carries the best values.
 
     python benchmarks/tune_lifecycle.py runs/letvic_small_s2/final.safetensors --data /work/data/sim_benchmark \\
-        --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --refresh-min 0,3 --refresh-score 0,1 --write OUT.safetensors
+        --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --refresh-min 0,3 \\
+        --refresh-score 0,1 --refresh-class 0,1 --write OUT.safetensors
 """
 
 from __future__ import annotations

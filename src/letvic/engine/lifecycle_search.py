@@ -1,5 +1,6 @@
 """Choose a trained model's inference lifecycle (birth / report / miss thresholds, max misses, the refresh
-radius, its metre floor, score and class rules) by AMOTA on a split it was trained on - never on the split it is scored on.
+radius, its metre floor, score and class rules) by AMOTA on a split it was trained on - never on the
+split it is scored on.
 
 The lifecycle (:class:`letvic.models.config.TrackingConfig`) is not learned: it decides which detect
 queries become tracks and when a track dies, so it moves AMOTA without changing the weights. The search

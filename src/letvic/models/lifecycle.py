@@ -20,10 +20,10 @@ and the detect query's: the fresh detection confirms the track, so a track query
 is not left to die (or to linger unreported) while a new identity is born on its object. With
 ``refresh_class`` the refresh takes the nearest detect query of any class and the track reports the
 detection's class: a carried query's class can flip (a bicycle's track query read as a traffic cone)
-while the heatmap-born detection on the same object is classified afresh. Why: a track query's reference is advanced by its
-predicted velocity and the decoder barely re-localises it, so its centre error grows from frame to
-frame (docs/training.md "Track-query drift"), while a heatmap-born detect query is placed afresh every
-frame from the sub-cell offset.
+while the heatmap-born detection on the same object is classified afresh. Why the refresh: a track
+query's reference is advanced by its predicted velocity and the decoder barely re-localises it, so its
+centre error grows from frame to frame (docs/training.md "Track-query drift"), while a heatmap-born
+detect query is placed afresh every frame from the sub-cell offset.
 """
 
 from __future__ import annotations
