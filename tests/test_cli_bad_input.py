@@ -605,6 +605,30 @@ def test_train_set_tracking_value_out_of_range_is_refused(tmp_path, capsys):
                     "--set", "model.tracking.birth_score=2"], "model.tracking.birth_score", "[0, 1]")
 
 
+@pytest.mark.parametrize("setting, names", [
+    ("model.encoder.num_layers=-1", ("model.encoder.num_layers", ">= 1")),
+    ("model.decoder.num_queries=0", ("model.decoder.num_queries", ">= 1")),
+    ("model.vehicle_pillars.pillar_size=[0,0.8]", ("model.vehicle_pillars.pillar_size", "> 0")),
+    ("model.trunk.stage_layers=[1,0,2]", ("model.trunk.stage_layers", ">= 1")),
+    ("model.encoder.dropout=1.5", ("model.encoder.dropout", "[0, 1)")),
+    ("model.loss.cls_weight=-2", ("model.loss.cls_weight", ">= 0")),
+    ("model.encoder.bev_range=[51.2,-51.2,-5,-51.2,51.2,3]", ("model.encoder.bev_range", "max")),
+])
+def test_train_set_model_size_out_of_range_is_refused(tmp_path, capsys, setting, names):
+    _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny", "--set", setting], *names)
+    assert not (tmp_path / "r" / "last.safetensors").exists()
+
+
+def test_model_sizes_that_may_be_zero_are_accepted():
+    from dataclasses import replace
+
+    from letvic.models.config import check_model_ranges, tiny
+
+    cfg = tiny()
+    check_model_ranges(replace(cfg, trunk=replace(cfg.trunk, extra_levels=0),
+                               decoder=replace(cfg.decoder, memory_bank_len=0)))
+
+
 @pytest.mark.parametrize("key, value", [("infrastructure_frame", {"id": 1}), ("vehicle_frame", None),
                                         ("vehicle_sequence", [0]), ("infrastructure_frame", True)])
 def test_cooperative_ids_must_be_ids(root, capsys, key, value):

@@ -129,6 +129,10 @@ class TrainConfig:
 
         for f in fields(self.model.tracking):
             check_tracking_range(f"model.tracking.{f.name}", f.name, getattr(self.model.tracking, f.name))
+        if self.architecture is Architecture.LETVIC:
+            from letvic.models.config import check_model_ranges
+
+            check_model_ranges(self.model)
 
     @classmethod
     def for_preset(cls, name: str, overrides: list[str] = ()) -> TrainConfig:

@@ -348,3 +348,50 @@ def preset(name: str) -> ModelConfig:
         return PRESETS[name]()
     except KeyError:
         raise ConfigError(f"unknown model preset {name!r}; expected one of {sorted(PRESETS)}") from None
+
+
+#: model-config fields (by name, any section) that may be 0; every other integer size or count is >= 1
+_MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses"}
+#: float fields that are fractions in [0, 1) or (0, 1]
+_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False)}
+
+
+def check_model_ranges(cfg: ModelConfig) -> None:
+    """Refuse a model configuration whose sizes or weights are outside their meaning (the message names
+    the key as ``model.SECTION.FIELD``): integer sizes and counts >= 1 (``extra_levels``,
+    ``memory_bank_len``, ``max_misses`` >= 0), every tuple entry of a size likewise, pillar sizes > 0,
+    dropout in [0, 1), batch-norm momentum and focal alpha in [0, 1], every other number (loss weights,
+    costs, radii, thresholds) >= 0, and each range's maximum above its minimum. Raises ConfigError."""
+    from dataclasses import fields, is_dataclass
+
+    for section in fields(cfg):
+        sub = getattr(cfg, section.name)
+        if not is_dataclass(sub):
+            continue
+        for f in fields(sub):
+            value, key = getattr(sub, f.name), f"model.{section.name}.{f.name}"
+            if isinstance(value, bool) or isinstance(value, enum.Enum):
+                continue
+            if f.name.endswith("_range"):
+                if any(hi <= lo for lo, hi in zip(value[:3], value[3:])):
+                    raise ConfigError(f"{key}: expected (x_min, y_min, z_min, x_max, y_max, z_max) with each max "
+                                      f"above its min, got {list(value)}")
+                continue
+            values = value if isinstance(value, tuple) else (value,)
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+                continue
+            if f.name in _FRACTIONS:
+                lo, hi, open_top = _FRACTIONS[f.name]
+                if not all(lo <= v < hi if open_top else lo <= v <= hi for v in values):
+                    raise ConfigError(f"{key}: expected a value in [{lo:g}, {hi:g}{')' if open_top else ']'}, "
+                                      f"got {value!r}")
+            elif all(isinstance(v, int) for v in values):
+                low = 0 if f.name in _MAY_BE_ZERO else 1
+                if any(v < low for v in values):
+                    raise ConfigError(f"{key}: expected {'an integer' if len(values) == 1 else 'integers'} >= {low}, "
+                                      f"got {value!r}")
+            elif f.name == "pillar_size":
+                if any(v <= 0 for v in values):
+                    raise ConfigError(f"{key}: expected sizes > 0 (metres), got {list(value)}")
+            elif any(v < 0 for v in values):
+                raise ConfigError(f"{key}: expected a value >= 0, got {value!r}")
