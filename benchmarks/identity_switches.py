@@ -48,10 +48,11 @@ def identity_switches(checkpoint: str, data: str, split: str, sequences: int, ma
     lifecycle = Lifecycle(model.cfg.tracking)
     counts: dict[str, Counter] = defaultdict(Counter)
     with torch.no_grad():
-        for seq in sorted(dataset.sequences())[:sequences]:
+        by_sequence = dataset.sequences()
+        for seq in sorted(by_sequence)[:sequences]:
             state = model.initial_state()
             last_id: dict[str, int] = {}
-            for index in dataset.sequences()[seq]:
+            for index in by_sequence[seq]:
                 inputs = model.prepare(dataset[index], state)
                 out = model.step(inputs, state, lifecycle)
                 state = out.state

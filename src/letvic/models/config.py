@@ -8,7 +8,7 @@ count) are properties, never repeated by hand. Presets are plain functions retur
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 from letvic.errors import ConfigError
 from letvic.geometry.bev_grid import BEVGrid
@@ -352,7 +352,7 @@ def preset(name: str) -> ModelConfig:
 
 #: model-config fields (by name, any section) that may be 0; every other integer size or count is >= 1
 _MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses"}
-#: float fields that are fractions in [0, 1) or (0, 1]
+#: float fields that are fractions: (low, high, high excluded)
 _FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False)}
 
 
@@ -362,8 +362,6 @@ def check_model_ranges(cfg: ModelConfig) -> None:
     ``memory_bank_len``, ``max_misses`` >= 0), every tuple entry of a size likewise, pillar sizes > 0,
     dropout in [0, 1), batch-norm momentum and focal alpha in [0, 1], every other number (loss weights,
     costs, radii, thresholds) >= 0, and each range's maximum above its minimum. Raises ConfigError."""
-    from dataclasses import fields, is_dataclass
-
     for section in fields(cfg):
         sub = getattr(cfg, section.name)
         if not is_dataclass(sub):
