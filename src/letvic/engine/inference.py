@@ -82,6 +82,24 @@ def check_tracking_range(where: str, name: str, value) -> None:
         raise ConfigError(f"{where}: expected a value >= 0, got {value!r}")
 
 
+def frame_predictions(model: LETVIC, out, frame_id: str, T_world_from_veh: np.ndarray,
+                      min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
+                      max_detections: int = DEFAULT_MAX_DETECTIONS,
+                      max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample,
+                      ) -> tuple[FramePredictions, FramePredictions, bool]:
+    """One step's entries of both results files: (tracking, detection, capped) for the vehicle frame
+    ``frame_id`` at pose ``T_world_from_veh`` (4, 4); ``out`` is the step's ``StepOutput``. ``capped``: the
+    frame reported more than ``max_tracks`` tracks (its best-scoring ones are kept)."""
+    classes = model.cfg.classes
+    tracks = out.tracked_objects(classes)
+    capped = len(tracks) > max_tracks
+    if capped:
+        tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
+    detections = out.detections(classes, min_detection_score, max_detections, model.cfg.tracking.duplicate_radius)
+    return (FramePredictions.from_tracked(frame_id, tracks, T_world_from_veh),
+            FramePredictions.from_detections(frame_id, detections, T_world_from_veh), capped)
+
+
 @torch.no_grad()
 def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = True,
                   min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
@@ -96,7 +114,6 @@ def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = T
     """
     model.eval()
     lifecycle = Lifecycle(model.cfg.tracking)
-    classes = model.cfg.classes
     run = InferenceRun()
     chosen = dataset.sequences()
     if sequences is not None:
@@ -116,15 +133,12 @@ def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = T
             state = out.state
             run.frames += 1
             run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
-            pose = frame.vehicle.T_world_from_lidar
-            tracks = out.tracked_objects(classes)
-            if len(tracks) > max_tracks:
-                tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
-                run.capped_frames += 1
-            run.tracking.append(FramePredictions.from_tracked(frame.frame_id, tracks, pose))
-            run.detection.append(FramePredictions.from_detections(
-                frame.frame_id, out.detections(classes, min_detection_score, max_detections,
-                                               model.cfg.tracking.duplicate_radius), pose))
+            tracking, detection, capped = frame_predictions(
+                model, out, frame.frame_id, frame.vehicle.T_world_from_lidar, min_detection_score, max_detections,
+                max_tracks)
+            run.tracking.append(tracking)
+            run.detection.append(detection)
+            run.capped_frames += capped
             bar.update(1)
             bar.set_postfix(ms=f"{run.ms_per_frame:.0f}", veh_only=run.vehicle_only_frames)
     bar.close()

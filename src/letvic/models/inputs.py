@@ -53,6 +53,11 @@ class ModelInputs:
         dt: seconds since the previous frame (0.0 on the first frame).
         gt: the ground truth, or None when the frame is unlabelled.
         sequence_id, frame_id: of the vehicle sweep.
+        infrastructure_levels: the roadside half's output received from the roadside unit
+            (:meth:`LETVIC.roadside_features`: L maps (1, C, H_l, W_l) in the infrastructure's BEV) in place
+            of ``infrastructure_points`` (then None), with ``T_inf_from_veh`` and
+            ``infrastructure_time_offset_s`` set from the message; None otherwise (the cooperative runtime,
+            :mod:`letvic.runtime`).
     """
 
     vehicle_points: Tensor
@@ -66,6 +71,7 @@ class ModelInputs:
     gt: GroundTruth | None
     sequence_id: str = ""
     frame_id: str = ""
+    infrastructure_levels: list[Tensor] | None = None
 
     @property
     def has_infrastructure(self) -> bool:

@@ -155,25 +155,49 @@ class LETVIC(nn.Module):
             return contextlib.nullcontext()
         return torch.autocast(device_type=self.device.type, dtype=torch.bfloat16)
 
+    def roadside_features(self, infrastructure_points: Tensor) -> list[Tensor]:
+        """The roadside half of the model: the infrastructure pillar net and the shared trunk.
+
+        Args:
+            infrastructure_points: (M, 4) float32 x, y, z, intensity in the infrastructure LiDAR frame.
+
+        Returns:
+            ``trunk.num_levels`` maps (1, C, H_l, W_l), finest first, on the infrastructure pillar grid:
+            what the roadside unit sends (:mod:`letvic.runtime.message`) and the vehicle half takes back as
+            :attr:`ModelInputs.infrastructure_levels`.
+        """
+        if self.infrastructure_pillars is None:
+            raise ValueError("a LET-V model (use_infrastructure False) has no roadside half")
+        with self._autocast():
+            return self.trunk(self.infrastructure_pillars([infrastructure_points.to(self.device)]))
+
     def side_features(self, inputs: ModelInputs) -> list[SideFeatures]:
         """Multi-level BEV features of each side present (vehicle first).
 
         When both canvases have the same shape they go through the shared trunk as one batch of 2, so
         that in training its BatchNorm normalises both sides with the same statistics - the mixture its
         running statistics hold at inference (one side per batch would normalise each with its own
-        statistics in training and with the mixture at inference).
+        statistics in training and with the mixture at inference); that batch computes per side what
+        :meth:`roadside_features` computes for the infrastructure alone. Inputs that carry
+        ``infrastructure_levels`` (a message received from the roadside half) use those in place of
+        running the infrastructure side here.
         """
         eye = torch.eye(4, device=self.device)[None]
         zero = torch.zeros(1, device=self.device)
         veh_canvas = self.vehicle_pillars([inputs.vehicle_points])
-        if self.infrastructure_pillars is None or not inputs.has_infrastructure:
+        received = inputs.infrastructure_levels
+        if self.infrastructure_pillars is None or not (inputs.has_infrastructure or received is not None):
             return [SideFeatures(self.trunk(veh_canvas), self.vehicle_pillars.grid, eye, zero)]
-        inf_canvas = self.infrastructure_pillars([inputs.infrastructure_points])
-        if veh_canvas.shape == inf_canvas.shape:
-            levels = self.trunk(torch.cat([veh_canvas, inf_canvas]))
-            veh_levels, inf_levels = [lv[:1] for lv in levels], [lv[1:] for lv in levels]
+        if received is not None:
+            veh_levels = self.trunk(veh_canvas)
+            inf_levels = [lv.to(device=self.device, dtype=veh_levels[0].dtype) for lv in received]
         else:
-            veh_levels, inf_levels = self.trunk(veh_canvas), self.trunk(inf_canvas)
+            inf_canvas = self.infrastructure_pillars([inputs.infrastructure_points])
+            if veh_canvas.shape == inf_canvas.shape:
+                levels = self.trunk(torch.cat([veh_canvas, inf_canvas]))
+                veh_levels, inf_levels = [lv[:1] for lv in levels], [lv[1:] for lv in levels]
+            else:
+                veh_levels, inf_levels = self.trunk(veh_canvas), self.trunk(inf_canvas)
         return [SideFeatures(veh_levels, self.vehicle_pillars.grid, eye, zero),
                 SideFeatures(inf_levels, self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
                              inputs.infrastructure_time_offset_s)]
