@@ -76,6 +76,42 @@ def test_nan_intensity_drops_only_that_row(root, capsys):
     assert frame["num_vehicle_points"] == len(pts) - 2 and out["stats"]["nan_points"] == 2
 
 
+def test_intensity_outside_0_255_is_clipped_and_counted(root, capsys, caplog):
+    from letvic.data.pcd import read_pcd, write_pcd
+
+    pcd = root / "vehicle-side/velodyne/000001.pcd"
+    pts = read_pcd(pcd)
+    pts[5, 3], pts[9, 3] = 4000.0, -1.0
+    write_pcd(pcd, pts)
+    with caplog.at_level("WARNING", logger="letvic.data"):
+        assert main(["inspect", str(root), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    frame = next(f for f in out["frames"] if f["vehicle_frame"] == "000001")
+    assert frame["num_vehicle_points"] == len(pts)  # kept: the positions are measurements
+    assert out["stats"]["intensity_out_of_range"] == 2 and out["stats"]["nan_points"] == 0
+    assert any("000001.pcd" in r.getMessage() and "2 point intensities" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.parametrize("edit", [lambda o: o["3d_dimensions"].update(l=80.0),
+                                  lambda o: o["3d_dimensions"].update(h=1e4),
+                                  lambda o: o["3d_location"].update(x=5e4)])
+def test_implausible_label_box_is_dropped_and_counted(root, capsys, caplog, edit):
+    assert main(["inspect", str(root), "--json"]) == 0
+    before = json.loads(capsys.readouterr().out)
+    path = root / "cooperative/label/000000.json"
+    labels = _load(path)
+    edit(labels[0])
+    _dump(path, labels)
+    with caplog.at_level("WARNING", logger="letvic.data"):
+        assert main(["inspect", str(root), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["stats"]["implausible_boxes"] == 1
+    assert out["frames"][0]["num_gt"] == before["frames"][0]["num_gt"] - 1
+    assert sum(out["classes"].values()) == sum(before["classes"].values()) - 1
+    assert any("000000.json" in r.getMessage() and "[0]" in r.getMessage() and "beyond" in r.getMessage()
+               for r in caplog.records)
+
+
 @pytest.mark.parametrize("value", ["nan", "inf", "1e999", True])
 def test_non_finite_timestamp_names_the_row(root, capsys, value):
     info = root / "vehicle-side/data_info.json"
@@ -616,6 +652,21 @@ def test_train_set_tracking_value_out_of_range_is_refused(tmp_path, capsys):
 ])
 def test_train_set_model_size_out_of_range_is_refused(tmp_path, capsys, setting, names):
     _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny", "--set", setting], *names)
+    assert not (tmp_path / "r" / "last.safetensors").exists()
+
+
+@pytest.mark.parametrize("setting, names", [
+    ("pointpillars.vehicle_pillars.pillar_size=[0,1.6]", ("pointpillars.vehicle_pillars.pillar_size", "> 0")),
+    ("pointpillars.vehicle_pillars.point_cloud_range=[-50.4,-51.2,-5,50.4,51.2,3]",
+     ("pointpillars.vehicle_pillars", "x extent", "multiple")),
+    ("pointpillars.trunk.stage_layers=[1,0,2]", ("pointpillars.trunk.stage_layers", ">= 1")),
+    ("pointpillars.loss.focal_alpha=1.5", ("pointpillars.loss.focal_alpha", "[0, 1]")),
+    ("pointpillars.loss.box_weight=-2", ("pointpillars.loss.box_weight", ">= 0")),
+    ("pointpillars.score_threshold=2", ("pointpillars.score_threshold", "[0, 1]")),
+])
+def test_train_set_pointpillars_value_out_of_range_is_refused(tmp_path, capsys, setting, names):
+    _fails(capsys, ["train", "--model", "pointpillars", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny",
+                    "--set", setting], *names)
     assert not (tmp_path / "r" / "last.safetensors").exists()
 
 

@@ -136,12 +136,13 @@ def _read_pcd_property(tmp: Path, data: bytes) -> None:
     path = tmp / "fuzz.pcd"
     path.write_bytes(data)
     try:
-        points, dropped = read_pcd_with_count(path)
+        points, dropped, clipped = read_pcd_with_count(path)
     except LetvicError as exc:
         _check_error(exc, path)
         return
     assert points.dtype == np.float32 and points.ndim == 2 and points.shape[1] == 4
-    assert np.isfinite(points).all() and dropped >= 0
+    assert np.isfinite(points).all() and dropped >= 0 and clipped >= 0
+    assert ((points[:, 3] >= 0) & (points[:, 3] <= 255)).all()  # intensities clipped into 0-255
 
 
 pcd_inputs = (st.sampled_from(sorted(PCD_SAMPLES)).flatmap(lambda e: mutated_bytes(PCD_SAMPLES[e]))

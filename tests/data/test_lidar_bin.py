@@ -20,8 +20,17 @@ def test_nan_rows_are_dropped_and_counted(tmp_path):
     raw = np.array([[1, 2, 3, 4, 0], [np.nan, 0, 0, 1, 0], [5, 6, 7, 8, 0]], dtype="<f4")
     path = tmp_path / "b.bin"
     raw.tofile(path)
-    points, dropped = read_lidar_bin_with_count(path)
-    assert dropped == 1 and points.shape == (2, 4)
+    points, dropped, clipped = read_lidar_bin_with_count(path)
+    assert dropped == 1 and clipped == 0 and points.shape == (2, 4)
+
+
+def test_intensity_outside_0_255_is_clipped_and_counted(tmp_path):
+    raw = np.array([[1, 2, 3, 300, 0], [4, 5, 6, -2, 0], [7, 8, 9, 0.5, 0]], dtype="<f4")
+    path = tmp_path / "i.bin"
+    raw.tofile(path)
+    points, dropped, clipped = read_lidar_bin_with_count(path)
+    assert dropped == 0 and clipped == 2
+    np.testing.assert_array_equal(points[:, 3], [255.0, 0.0, 0.5])
 
 
 def test_truncated_and_missing_files(tmp_path):

@@ -51,8 +51,8 @@ def test_nan_rows_dropped_and_counted(tmp_path, encoding):
     pts[11, 3] = np.nan  # a NaN intensity drops its row too (issue 18: every field is checked)
     pts[13, 3] = -np.inf
     write_pcd(tmp_path / "n.pcd", pts, encoding)
-    got, dropped = read_pcd_with_count(tmp_path / "n.pcd")
-    assert dropped == 5
+    got, dropped, clipped = read_pcd_with_count(tmp_path / "n.pcd")
+    assert dropped == 5 and clipped == 0
     keep = np.ones(50, bool)
     keep[[3, 7, 9, 11, 13]] = False
     np.testing.assert_allclose(got, pts[keep], rtol=1e-6, atol=1e-4)
@@ -209,5 +209,31 @@ def test_absurd_point_values_are_dropped_and_counted(tmp_path):
     pts[2, 3] = 1e30
     pts[4, 0] = -3e7
     write_pcd(tmp_path / "a.pcd", pts)
-    got, dropped = read_pcd_with_count(tmp_path / "a.pcd")
+    got, dropped, _ = read_pcd_with_count(tmp_path / "a.pcd")
     assert dropped == 2 and got.shape == (18, 4) and np.abs(got).max() < 1e6
+
+
+@pytest.mark.parametrize("encoding", PCD_ENCODINGS)
+def test_intensity_outside_0_255_is_clipped_and_counted(tmp_path, encoding):
+    """The position is still a measurement: the row is kept, its intensity clipped into 0-255."""
+    pts = _points(30)
+    pts[1, 3], pts[3, 3], pts[5, 3] = 256.0, -1.0, 65535.0
+    pts[7, 3] = 2e6  # beyond MAX_ABS_POINT_VALUE: no measurement, the row is dropped
+    write_pcd(tmp_path / "i.pcd", pts, encoding)
+    got, dropped, clipped = read_pcd_with_count(tmp_path / "i.pcd")
+    assert dropped == 1 and clipped == 3 and got.shape == (29, 4)
+    keep = np.ones(30, bool)
+    keep[7] = False
+    want = pts[keep].copy()
+    want[:, 3] = np.clip(want[:, 3], 0, 255)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-4)
+    assert got[:, 3].min() >= 0 and got[:, 3].max() <= 255
+
+
+def test_clean_points_keeps_the_fast_path_untouched():
+    from letvic.data.pcd import clean_points
+
+    pts = _points(1000)
+    out, dropped, clipped = clean_points(pts.copy())
+    assert (dropped, clipped) == (0, 0)
+    np.testing.assert_array_equal(out, pts)

@@ -91,6 +91,7 @@ def test_points_on_the_grid():
 def test_pcd_files_hold_the_grid_points(tmp_path):
     rng = np.random.default_rng(3)
     pts = rng.uniform(-60, 60, (300, 4))
+    pts[:, 3] = np.abs(pts[:, 3])  # intensities in 0-255 (the reader clips others)
     write_pcd(tmp_path / "a.pcd", pts)
     write_pcd(tmp_path / "b.pcd", pts * (1 + 2e-16))  # float noise
     np.testing.assert_array_equal(read_pcd(tmp_path / "a.pcd"), fixed_points(pts))

@@ -209,6 +209,58 @@ def test_zero_size_and_unmapped_boxes_dropped(tmp_path, scene):
     assert len(ds[0].gt) == 0 and ds.stats.unmapped_types >= 2
 
 
+@pytest.mark.parametrize("edit, why", [
+    (lambda o: o["3d_dimensions"].update(l=45.0), "(l, w, h) = (45"),  # longer than any road object
+    (lambda o: o["3d_dimensions"].update(w=1e9), "1e+09"),
+    (lambda o: o["3d_dimensions"].update(h=12.0), "12) m"),
+    (lambda o: o["3d_location"].update(x=-2500.0), "-2500"),  # beyond any sensor's range
+    (lambda o: o["3d_location"].update(y=1e30), "1e+30"),
+    (lambda o: o["3d_location"].update(z=150.0), "150) m"),
+])
+def test_implausible_boxes_dropped_and_counted(tmp_path, scene, caplog, edit, why):
+    root = _write(tmp_path, [scene.build(scene.Spec(num_frames=2))])
+    for frame in ("000000", "000001"):
+        path = root / "cooperative/label" / f"{frame}.json"
+        objs = json.loads(path.read_text())
+        edit(objs[1])
+        _dump(path, objs)
+    with caplog.at_level(logging.WARNING, logger="letvic.data"):
+        ds = SPDDataset(root)
+        gts = [ds[0].gt, ds[1].gt, ds[0].gt]
+    assert [len(g) for g in gts] == [2, 2, 2] and list(gts[0].spd_type) == ["Car", "Cyclist"]
+    assert ds.stats.implausible_boxes == 2  # one per file, each file once
+    assert ds.stats.zero_size_boxes == 0 and ds.stats.unmapped_types == 0
+    lines = [r.getMessage() for r in caplog.records if "stats.implausible_boxes" in r.getMessage()]
+    assert len(lines) == 1 and "000000.json" in lines[0] and "[1]" in lines[0] and why in lines[0], lines
+
+
+def test_plausible_extremes_are_kept(tmp_path, scene):
+    root = _write(tmp_path, [scene.build(scene.Spec(num_frames=1))])
+    path = root / "cooperative/label/000000.json"
+    objs = json.loads(path.read_text())
+    objs[0]["3d_dimensions"].update(l=30.0, w=3.0, h=10.0)  # the bounds themselves
+    objs[0]["3d_location"].update(x=-999.0, y=1000.0, z=-100.0)
+    _dump(path, objs)
+    ds = SPDDataset(root)
+    assert len(ds[0].gt) == 3 and ds.stats.implausible_boxes == 0
+
+
+def test_intensity_out_of_range_clipped_and_counted(tmp_path, scene, caplog):
+    rec = scene.build(scene.Spec(num_frames=1))
+    pts = rec.vehicle_frames[0].points
+    pts[:, 3] = 100.0
+    pts[2, 3], pts[4, 3], pts[6, 3] = 300.0, -5.0, np.nan
+    with caplog.at_level(logging.WARNING, logger="letvic.data"):
+        ds = SPDDataset(_write(tmp_path, [rec]))
+        f = ds[0]
+        ds[0]
+    got = f.vehicle.points[:, 3]
+    assert f.vehicle.points.shape == (49, 4) and got.min() == 0.0 and got.max() == 255.0
+    assert ds.stats.intensity_out_of_range == 2 and ds.stats.nan_points == 1
+    assert sum("intensities outside 0-255" in r.getMessage() and "000000.pcd" in r.getMessage()
+               for r in caplog.records) == 1
+
+
 def test_vehicle_file_errors_name_the_file(tmp_path, scene):
     root = _write(tmp_path, [scene.build(scene.Spec(num_frames=2))])
     pcd = root / "vehicle-side/velodyne/000000.pcd"

@@ -219,6 +219,21 @@ def test_bad_records_name_table_and_field(copy, table, edit, field):
     assert err.value.field == field and err.value.path.endswith(f"{table}.json")
 
 
+@pytest.mark.parametrize("size, kind", [([2.0, 45.0, 1.5], "longer"), ([1.9, 4.5, 12.0], "taller")])
+def test_implausible_boxes_dropped_and_counted(copy, size, kind):
+    before = V2XSimDataset(copy)[0].gt
+    car = str(before.token[list(before.spd_type).index("vehicle.car")])
+    path = copy / TABLES / "sample_annotation.json"
+    rows = json.loads(path.read_text())
+    next(r for r in rows if r["token"] == car)["size"] = size  # nuScenes order: w, l, h
+    path.write_text(json.dumps(rows))
+    d = V2XSimDataset(copy)
+    gt = d[0].gt
+    assert len(gt) == len(before) - 1 and car not in set(gt.token) and "vehicle.car" not in set(gt.spd_type)
+    assert car not in set(d.vehicle_frame(d.frame_ids[0]).labels.token)
+    assert d.stats.implausible_boxes == 1 and d.stats.zero_size_boxes >= 1
+
+
 def test_truncated_or_missing_vehicle_sweep_is_an_error(copy):
     d = V2XSimDataset(copy)
     sweep = d._vehicle[d.frame_ids[0]].path

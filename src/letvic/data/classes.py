@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 #: The 10 object types written in SPD label files, in the dataset's spelling.
 SPD_TYPES: tuple[str, ...] = (
     "Car", "Truck", "Van", "Bus", "Pedestrian", "Cyclist", "Tricyclist", "Motorcyclist", "Barrowlist",
@@ -33,6 +35,22 @@ V2XSIM_CATEGORY_TO_CLASS: dict[str, str] = {
     "vehicle.bicycle": "bicycle", "vehicle.motorcycle": "bicycle",
     "movable_object.trafficcone": "traffic_cone",
 }
+
+#: the longest side (metres) a label box of any class may have, length or width (annotators swap them
+#: with the heading): the largest road objects of SPD's and V2X-Sim's types - an articulated bus
+#: (18.75 m), a semi-trailer truck (16.5 m), China's and the EU's length limits (18-18.75 m) - stay
+#: well below it. A longer box is an annotation error and is dropped (``implausible_boxes``).
+MAX_BOX_LENGTH_M: float = 30.0
+#: the tallest label box (metres) of any class: the tallest road vehicles are about 4.5 m
+MAX_BOX_HEIGHT_M: float = 10.0
+
+
+def plausible_size(size: np.ndarray) -> np.ndarray:
+    """(N,) bool: which (N, 3) (l, w, h) sizes in metres a road object of any class can have - length
+    and width at most ``MAX_BOX_LENGTH_M``, height at most ``MAX_BOX_HEIGHT_M`` (False for NaN). Sizes
+    <= 0 are the readers' separate ``zero_size_boxes`` check."""
+    size = np.asarray(size, dtype=np.float64).reshape(-1, 3)
+    return (size[:, :2] <= MAX_BOX_LENGTH_M).all(axis=1) & (size[:, 2] <= MAX_BOX_HEIGHT_M)
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,9 @@ A sweep is a headerless little-endian float32 array of ``N x 5`` values per poin
 the LiDAR frame), intensity, and a fifth value (nuScenes: the ring index; V2X-Sim 2.0 keeps the
 same layout). letvic reads the first four, as the V2X-Sim tools (``reshape(-1, 5)[:, :4]``) and the
 LET-VIC release (``load_dim=5, use_dim=4``) do. Rows with a non-finite x, y, z or intensity (or one
-beyond ``letvic.data.pcd.MAX_ABS_POINT_VALUE`` in magnitude) are dropped and counted; a missing
+beyond ``letvic.data.pcd.MAX_ABS_POINT_VALUE`` in magnitude) are dropped and counted, and an
+intensity outside ``letvic.data.pcd.INTENSITY_RANGE`` (0-255) is clipped into it and counted
+(:func:`letvic.data.pcd.clean_points`, the PCD reader's rule); a missing
 file, or one whose size is not a whole number of records, is a :class:`~letvic.errors.DataFormatError`
 naming it.
 """
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from letvic.data.pcd import MAX_ABS_POINT_VALUE
+from letvic.data.pcd import clean_points
 from letvic.data.precision import fixed_points
 from letvic.errors import DataFormatError
 
@@ -23,8 +25,9 @@ from letvic.errors import DataFormatError
 VALUES_PER_POINT = 5
 
 
-def read_lidar_bin_with_count(path: str | Path) -> tuple[np.ndarray, int]:
-    """(N, 4) float32 x, y, z, intensity of a sweep file, and the number of non-finite rows dropped."""
+def read_lidar_bin_with_count(path: str | Path) -> tuple[np.ndarray, int, int]:
+    """(N, 4) float32 x, y, z, intensity of a sweep file, the number of non-finite rows dropped and the
+    number of intensities clipped into ``INTENSITY_RANGE``."""
     path = Path(path)
     try:
         raw = np.fromfile(path, dtype="<f4")
@@ -35,9 +38,8 @@ def read_lidar_bin_with_count(path: str | Path) -> tuple[np.ndarray, int]:
     if raw.size % VALUES_PER_POINT:
         raise DataFormatError(path, f"expected {VALUES_PER_POINT} float32 values per point, got {raw.size} values "
                                     f"({path.stat().st_size} bytes): truncated or not a nuScenes-style .bin sweep")
-    points = raw.reshape(-1, VALUES_PER_POINT)[:, :4].astype(np.float32)
-    finite = (np.abs(points) <= MAX_ABS_POINT_VALUE).all(axis=1)  # False for NaN / inf too
-    return np.ascontiguousarray(points[finite]), int((~finite).sum())
+    points, dropped, clipped = clean_points(raw.reshape(-1, VALUES_PER_POINT)[:, :4].astype(np.float32))
+    return np.ascontiguousarray(points), dropped, clipped
 
 
 def read_lidar_bin(path: str | Path) -> np.ndarray:

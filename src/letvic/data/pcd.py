@@ -2,8 +2,9 @@
 
 Parsing is delegated to ``pypcd4``; this module adds the SPD conventions: the fields are x, y, z
 (metres) and intensity (0-255); rows with a non-finite x, y, z or intensity, or one beyond
-``MAX_ABS_POINT_VALUE`` (1e6) in magnitude, are dropped (and counted by :func:`read_pcd_with_count`);
-a missing intensity field reads as 0; a missing, truncated or corrupt file raises
+``MAX_ABS_POINT_VALUE`` (1e6) in magnitude, are dropped, and a finite intensity outside
+``INTENSITY_RANGE`` (0-255) is clipped into it (both counted by :func:`read_pcd_with_count`,
+:func:`clean_points`); a missing intensity field reads as 0; a missing, truncated or corrupt file raises
 :class:`letvic.errors.DataFormatError` naming the file, in one line. A header that does not describe
 its body is corrupt too: ``WIDTH x HEIGHT`` other than ``POINTS``, a binary body holding more
 (or fewer) rows than ``POINTS``, a compressed body shorter than its 8-byte size fields announce or
@@ -33,6 +34,35 @@ _XYZI = ("x", "y", "z", "intensity")
 #: intensities are 0-255 or 0-1) and would overflow float32 sums in the model: its row is dropped and
 #: counted as a non-finite one
 MAX_ABS_POINT_VALUE: float = 1e6
+
+#: the documented range of the intensity field: SPD's PCDs hold 0-255 (V2X-Sim's CARLA sweeps 0-1, inside
+#: it). A finite intensity outside it (a 16-bit scale, a -1 "no intensity" sentinel) is clipped into it and
+#: counted: the point's position is still a measurement, and the model never sees a feature scale it was not
+#: trained on.
+INTENSITY_RANGE: tuple[float, float] = (0.0, 255.0)
+
+
+def clean_points(points: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """The reader rule of every sweep format, vectorised: drop rows, clip intensities.
+
+    Args:
+        points: (N, 4) float32 x, y, z (metres), intensity, as decoded.
+
+    Returns:
+        ``(points, dropped, clipped)``: the (M, 4) float32 points kept; ``dropped`` rows with a NaN / inf
+        in any field or a value beyond ``MAX_ABS_POINT_VALUE`` in magnitude (removed); ``clipped`` rows
+        kept whose intensity lay outside ``INTENSITY_RANGE`` (clipped into it, in place).
+    """
+    finite = (np.abs(points) <= MAX_ABS_POINT_VALUE).all(axis=1)  # False for NaN / inf too
+    dropped = int(points.shape[0] - np.count_nonzero(finite))
+    if dropped:
+        points = points[finite]
+    lo, hi = INTENSITY_RANGE
+    intensity = points[:, 3]
+    clipped = int(np.count_nonzero((intensity < lo) | (intensity > hi)))
+    if clipped:
+        np.clip(intensity, lo, hi, out=intensity)
+    return points, dropped, clipped
 
 
 def _one_line(exc: BaseException) -> str:
@@ -102,16 +132,17 @@ def _check_body(path: Path, raw: bytes, meta, row: int, start: int) -> None:
                                   field="DATA")
 
 
-def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
-    """Read a PCD file and report how many rows were dropped as non-finite.
+def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int, int]:
+    """Read a PCD file and report how many rows were dropped as non-finite and how many intensities clipped.
 
     Args:
         path: the ``.pcd`` file.
 
     Returns:
-        ``(points, num_dropped)``: points (N, 4) float32 x, y, z (metres), intensity; ``num_dropped``
-        the number of rows whose x, y, z or intensity was NaN / inf (or beyond ``MAX_ABS_POINT_VALUE``)
-        and that were removed.
+        ``(points, num_dropped, num_clipped)``: points (N, 4) float32 x, y, z (metres), intensity in
+        ``INTENSITY_RANGE``; ``num_dropped`` the number of rows whose x, y, z or intensity was NaN / inf
+        (or beyond ``MAX_ABS_POINT_VALUE``) and that were removed; ``num_clipped`` the number of kept
+        rows whose intensity was outside ``INTENSITY_RANGE`` and was clipped into it (:func:`clean_points`).
 
     Raises:
         DataFormatError: the file is missing, has no x / y / z field, its header disagrees with its
@@ -166,15 +197,12 @@ def read_pcd_with_count(path: str | Path) -> tuple[np.ndarray, int]:
             out[:, col] = column
         else:
             out[:, col] = 0.0
-    finite = (np.abs(out) <= MAX_ABS_POINT_VALUE).all(axis=1)  # False for NaN / inf too
-    dropped = int(expected - np.count_nonzero(finite))
-    if dropped:
-        out = out[finite]
-    return out, dropped
+    return clean_points(out)
 
 
 def read_pcd(path: str | Path) -> np.ndarray:
-    """Read a PCD file as (N, 4) float32 x, y, z (metres), intensity, with non-finite rows dropped.
+    """Read a PCD file as (N, 4) float32 x, y, z (metres), intensity, with non-finite rows dropped and
+    intensities clipped into ``INTENSITY_RANGE``.
 
     Raises:
         DataFormatError: missing, truncated or corrupt file (the message names it).

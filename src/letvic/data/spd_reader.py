@@ -20,8 +20,11 @@ current vehicle LiDAR frame. It is therefore the object's own (ego-motion compen
 
 Fallbacks, counted in :attr:`SPDDataset.stats` and logged once per kind: a missing infrastructure
 frame (not in the infrastructure data_info, or before the start under latency) or file (point cloud,
-calibration, label) gives ``infrastructure=None``; boxes with a zero or negative dimension and boxes
-of unmapped types are dropped; point rows with a non-finite field are dropped; an infrastructure sweep
+calibration, label) gives ``infrastructure=None``; boxes with a zero or negative dimension, boxes no
+road object or sensor produces (a side beyond ``MAX_BOX_LENGTH_M`` / ``MAX_BOX_HEIGHT_M``, a centre
+beyond ``MAX_LABEL_RANGE_M`` / ``MAX_LABEL_ABS_Z_M`` of the LiDAR: ``implausible_boxes``) and boxes
+of unmapped types are dropped; point rows with a non-finite field are dropped, intensities outside
+0-255 clipped into it (``intensity_out_of_range``); an infrastructure sweep
 taken more than ``NEGATIVE_LATENCY_WARN_S`` after its vehicle sweep (reversed timestamps) is counted
 in ``negative_latency``. A missing or corrupt vehicle / cooperative file, malformed JSON anywhere, or
 an index that contradicts itself raises :class:`DataFormatError` naming the file and the field: a
@@ -41,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from letvic.data.classes import ClassMapping
+from letvic.data.classes import MAX_BOX_HEIGHT_M, MAX_BOX_LENGTH_M, ClassMapping, plausible_size
 from letvic.data.latency import (LatencyConvention, Pairing, PairingStatus, frame_interval_s, frames_at_interval,
                                  pair_sequence)
 from letvic.data.pcd import read_pcd_with_count
@@ -68,6 +71,12 @@ NEGATIVE_LATENCY_WARN_S: float = 0.1
 MAX_ABS_LATENCY_S: float = 60.0
 #: a system_error_offset component beyond this (m) is applied but counted (SPD's are a few metres at most)
 LARGE_SYSTEM_ERROR_OFFSET_M: float = 20.0
+#: a label box centre farther than this (m) from its LiDAR in x or y is no object a sensor saw (SPD's
+#: LiDARs reach ~200 m; LET-VIC's ranges 100 m): the box is dropped and counted (``implausible_boxes``)
+MAX_LABEL_RANGE_M: float = 1000.0
+#: a label box centre farther than this (m) above or below its LiDAR likewise (roadside LiDARs are
+#: mounted a few metres up; SPD's label z values lie within +-10 m)
+MAX_LABEL_ABS_Z_M: float = 100.0
 
 
 @dataclass
@@ -85,6 +94,10 @@ class ReaderStats:
         zero_size_boxes: label boxes dropped for a zero (or negative) dimension.
         unmapped_types: label boxes dropped because the class mapping does not map their type.
         nan_points: point rows dropped for a non-finite x, y, z or intensity (or one beyond 1e6 in magnitude).
+        intensity_out_of_range: point rows kept whose finite intensity lay outside 0-255
+            (``letvic.data.pcd.INTENSITY_RANGE``) and was clipped into it.
+        implausible_boxes: label boxes dropped for a size no road object has or a centre no sensor
+            reaches (``letvic.data.classes.plausible_boxes``).
         latency_rounded: sequences whose frame interval is not a divisor of the requested delay in
             milliseconds, so that the delay applied is the nearest whole frame (``letvic.data.latency``).
         negative_latency: entries whose infrastructure sweep is more than ``NEGATIVE_LATENCY_WARN_S``
@@ -101,6 +114,8 @@ class ReaderStats:
     zero_size_boxes: int = 0
     unmapped_types: int = 0
     nan_points: int = 0
+    intensity_out_of_range: int = 0
+    implausible_boxes: int = 0
     latency_rounded: int = 0
     negative_latency: int = 0
     non_increasing_timestamps: int = 0
@@ -567,9 +582,11 @@ class SPDDataset(SequenceAccess):
 
     def _agent_frame(self, rec: AgentRecord, load_points: bool) -> AgentFrame:
         if load_points:
-            points, dropped = read_pcd_with_count(rec.pointcloud)
+            points, dropped, clipped = read_pcd_with_count(rec.pointcloud)
             self._count("nan_points", str(rec.pointcloud), dropped,
                         message=f"{rec.pointcloud}: {dropped} non-finite point rows dropped")
+            self._count("intensity_out_of_range", str(rec.pointcloud), clipped,
+                        message=f"{rec.pointcloud}: {clipped} point intensities outside 0-255 clipped into it")
         else:
             if not rec.pointcloud.is_file():
                 raise DataFormatError(rec.pointcloud, "point-cloud file does not exist")
@@ -587,7 +604,7 @@ class SPDDataset(SequenceAccess):
                           T_ego_from_lidar, labels, rec.intersection_loc)
 
     def _read_labels(self, path: Path, frame: str, cooperative: bool) -> ObjectLabels:
-        """Parse an SPD label file; drops (and counts) zero-size and unmapped boxes."""
+        """Parse an SPD label file; drops (and counts) zero-size, implausible and unmapped boxes."""
         objs = read_json(path)
         if not isinstance(objs, list):
             raise DataFormatError(path, f"expected a JSON list of label objects, got {type(objs).__name__}")
@@ -595,6 +612,7 @@ class SPDDataset(SequenceAccess):
             "spd_type", "class_name", "track_id", "token", "occluded_state", "truncated_state",
             "from_side", "veh_track_id", "inf_track_id")}
         zero = unmapped = 0
+        implausible: list[str] = []
         for i, obj in enumerate(objs):
             if not isinstance(obj, dict):
                 raise DataFormatError(path, "expected a JSON object", field=f"[{i}]")
@@ -617,6 +635,11 @@ class SPDDataset(SequenceAccess):
             if min(lwh) <= 0:
                 zero += 1
                 continue
+            if not plausible_size(lwh)[0] or max(abs(xyz[0]), abs(xyz[1])) > MAX_LABEL_RANGE_M or \
+                    abs(xyz[2]) > MAX_LABEL_ABS_Z_M:
+                implausible.append(f"[{i}] (l, w, h) = ({lwh[0]:g}, {lwh[1]:g}, {lwh[2]:g}) m at "
+                                   f"({xyz[0]:g}, {xyz[1]:g}, {xyz[2]:g}) m")
+                continue
             if cls is None:
                 unmapped += 1
                 continue
@@ -633,6 +656,11 @@ class SPDDataset(SequenceAccess):
             cols["veh_track_id"].append(str(obj.get("veh_track_id", "-1")) if cooperative else "-1")
             cols["inf_track_id"].append(str(obj.get("inf_track_id", "-1")) if cooperative else "-1")
         self._count("zero_size_boxes", str(path), zero, message=f"{path}: {zero} boxes with a zero dimension dropped")
+        self._count("implausible_boxes", str(path), len(implausible),
+                    message=f"{path}: {len(implausible)} boxes dropped whose size exceeds {MAX_BOX_LENGTH_M:g} m "
+                            f"(l, w) / {MAX_BOX_HEIGHT_M:g} m (h) or whose centre lies beyond {MAX_LABEL_RANGE_M:g} m "
+                            f"(x, y) / {MAX_LABEL_ABS_Z_M:g} m (z) of the LiDAR, first "
+                            f"{implausible[0] if implausible else ''}")
         self._count("unmapped_types", str(path), unmapped,
                     message=f"{path}: {unmapped} boxes of types the class mapping does not map dropped")
         if not center:

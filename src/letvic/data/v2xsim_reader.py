@@ -44,8 +44,11 @@ roadside sweep record (``missing_infrastructure_frames``), a delay reaching befo
 (``latency_before_start``) or a roadside sweep file missing on disk (``missing_infrastructure_files``)
 gives ``infrastructure=None``; a scene without the vehicle agent is skipped
 (``scenes_without_vehicle``); boxes with a dimension <= 0 (``zero_size_boxes``; the LET-VIC
-converter instead sets a zero width to 1 m) and of unmapped categories (``unmapped_types``) are
-dropped; non-finite point rows are dropped (``nan_points``). Everything else - a missing or bad
+converter instead sets a zero width to 1 m), boxes longer or wider than ``MAX_BOX_LENGTH_M`` or taller
+than ``MAX_BOX_HEIGHT_M`` (``implausible_boxes``; a far centre needs no check here: the boxes are world
+boxes, and only those within the +-50 m square of a LiDAR are kept) and of unmapped categories
+(``unmapped_types``) are dropped; non-finite point rows are dropped (``nan_points``) and intensities
+outside 0-255 clipped into it (``intensity_out_of_range``). Everything else - a missing or bad
 table, a vehicle sweep file that is missing or truncated - raises
 :class:`~letvic.errors.DataFormatError` naming the file and the field.
 """
@@ -59,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from letvic.data.classes import ClassMapping, v2xsim_class_mapping
+from letvic.data.classes import MAX_BOX_HEIGHT_M, MAX_BOX_LENGTH_M, ClassMapping, plausible_size, v2xsim_class_mapping
 from letvic.data.latency import (LatencyConvention, PairingStatus, frame_interval_s, frames_at_interval,
                                  pair_sequence)
 from letvic.data.lidar_bin import read_lidar_bin_with_count
@@ -426,17 +429,23 @@ class V2XSimDataset(SequenceAccess):
             return anns, Boxes3D(*world_arrays, frame="world"), keep
         anns = self.tables.sample_annotations(sample)
         path = str(self.tables.table_path("sample_annotation")) + f"#{sample}"
-        zero = np.array([a.size.min() <= 0 for a in anns], dtype=bool)
+        sizes = np.array([a.size for a in anns]).reshape(-1, 3)
+        zero = sizes.min(axis=1, initial=np.inf) <= 0
+        implausible = ~plausible_size(sizes) & ~zero
         unmapped = np.array([self.class_mapping.class_of(a.category) is None for a in anns], dtype=bool) & ~zero
+        unmapped &= ~implausible
         self._count("zero_size_boxes", path, int(zero.sum()),
                     message=f"sample {sample}: {int(zero.sum())} boxes with a zero dimension dropped")
+        self._count("implausible_boxes", path, int(implausible.sum()),
+                    message=f"sample {sample}: {int(implausible.sum())} boxes longer or wider than "
+                            f"{MAX_BOX_LENGTH_M:g} m or taller than {MAX_BOX_HEIGHT_M:g} m dropped")
         self._count("unmapped_types", path, int(unmapped.sum()),
                     message=f"sample {sample}: {int(unmapped.sum())} boxes of categories the class mapping does not "
                             "map dropped")
         center = np.array([a.center for a in anns]).reshape(-1, 3)
         velocity = self._velocities(sample, anns, center)
-        arrays = (center, np.array([a.size for a in anns]).reshape(-1, 3), np.array([a.yaw for a in anns]), velocity)
-        keep = ~zero & ~unmapped
+        arrays = (center, sizes, np.array([a.yaw for a in anns]), velocity)
+        keep = ~zero & ~implausible & ~unmapped
         self._labels[sample] = (anns, arrays, keep)
         if len(self._labels) > _LABEL_CACHE_SIZE:
             self._labels.popitem(last=False)
@@ -473,9 +482,11 @@ class V2XSimDataset(SequenceAccess):
 
     def _agent_frame(self, rec: SweepRecord, role: AgentRole, load_points: bool) -> AgentFrame:
         if load_points:
-            points, dropped = read_lidar_bin_with_count(rec.path)
+            points, dropped, clipped = read_lidar_bin_with_count(rec.path)
             self._count("nan_points", str(rec.path), dropped,
                         message=f"{rec.path}: {dropped} non-finite point rows dropped")
+            self._count("intensity_out_of_range", str(rec.path), clipped,
+                        message=f"{rec.path}: {clipped} point intensities outside 0-255 clipped into it")
         else:
             if not rec.path.is_file():
                 raise DataFormatError(rec.path, "LiDAR sweep file does not exist")

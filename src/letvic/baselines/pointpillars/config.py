@@ -172,6 +172,7 @@ class PointPillarsConfig:
                 raise ConfigError(f"pointpillars.{name} must be in (0, 1], got {getattr(self, name)}")
         if self.nms_pre < 1 or self.max_boxes < 1:
             raise ConfigError(f"pointpillars.nms_pre and max_boxes must be >= 1, got {self.nms_pre}, {self.max_boxes}")
+        check_pointpillars_ranges(self)
 
     @property
     def num_classes(self) -> int:
@@ -186,6 +187,84 @@ class PointPillarsConfig:
     def head_stride(self) -> int:
         """Canvas cells per head cell: the stride of the finest FPN level."""
         return int(self.trunk.stage_strides[0])
+
+
+def _numbers(value) -> tuple:
+    return value if isinstance(value, tuple) else (value,)
+
+
+def _require(key: str, value, ok, what: str, integer: bool = False) -> None:
+    """ConfigError naming ``key`` unless every entry of ``value`` is a (finite) number for which ``ok`` holds."""
+    values = _numbers(value)
+    kinds = (int,) if integer else (int, float)
+    if not values or not all(isinstance(v, kinds) and not isinstance(v, bool) and math.isfinite(v) and ok(v)
+                             for v in values):
+        raise ConfigError(f"{key}: expected {what}, got {list(value) if isinstance(value, tuple) else value!r}")
+
+
+def _check_pillars(key: str, p: PillarConfig) -> None:
+    rng = p.point_cloud_range
+    _require(f"{key}.point_cloud_range", rng, lambda v: True, "6 finite numbers")
+    if len(rng) != 6 or any(hi <= lo for lo, hi in zip(rng[:3], rng[3:])):
+        raise ConfigError(f"{key}.point_cloud_range: expected (x_min, y_min, z_min, x_max, y_max, z_max) with each "
+                          f"max above its min, got {list(rng)}")
+    _require(f"{key}.pillar_size", p.pillar_size, lambda v: v > 0, "sizes > 0 (metres)")
+    if len(p.pillar_size) != 2:
+        raise ConfigError(f"{key}.pillar_size: expected (x, y) metres, got {list(p.pillar_size)}")
+    for name in ("max_points_per_pillar", "max_pillars_train", "max_pillars_test", "in_features", "out_channels"):
+        _require(f"{key}.{name}", getattr(p, name), lambda v: v >= 1, "an integer >= 1", integer=True)
+    if p.in_features < 4:
+        raise ConfigError(f"{key}.in_features: expected >= 4 (x, y, z, intensity), got {p.in_features}")
+    _require(f"{key}.bn_momentum", p.bn_momentum, lambda v: 0 <= v <= 1, "a value in [0, 1]")
+
+
+def _check_grid(key: str, p: PillarConfig, stride: int) -> None:
+    """The head grid is the pillar canvas at ``stride`` x the pillar size: each extent of the range must be a
+    whole number of head cells (the detector's features would otherwise not match its anchors)."""
+    rng = p.point_cloud_range
+    for axis, extent, cell in (("x", rng[3] - rng[0], p.pillar_size[0]), ("y", rng[4] - rng[1], p.pillar_size[1])):
+        cells = extent / (cell * stride)
+        if round(cells) < 1 or abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
+            raise ConfigError(f"{key}: the {axis} extent of point_cloud_range ({extent:g} m) must be a whole multiple "
+                              f"of pillar_size x trunk.stage_strides[0] = {cell * stride:g} m (got {cells:g} head cells)")
+
+
+def check_pointpillars_ranges(cfg: PointPillarsConfig) -> None:
+    """Refuse values outside their meaning, naming the key as ``pointpillars.SECTION.FIELD`` (what
+    :func:`letvic.models.config.check_model_ranges` does for LET-VIC): every number finite; integer sizes
+    and counts >= 1 (``trunk.extra_levels`` >= 0); pillar sizes > 0; batch-norm momenta and
+    ``loss.focal_alpha`` in [0, 1]; ``score_threshold`` in [0, 1]; loss weights, ``focal_gamma``,
+    ``smooth_l1_beta`` and ``code_weights`` >= 0; each ``point_cloud_range`` with its maxima above its
+    minima and extents that are whole multiples of ``pillar_size x trunk.stage_strides[0]`` (the head grid).
+    Run by :class:`PointPillarsConfig` itself, so a preset with ``--set``, a training configuration and a
+    checkpoint's ``pointpillars`` metadata are all checked. Raises ConfigError."""
+    sides = [("pointpillars.vehicle_pillars", cfg.vehicle_pillars)]
+    if cfg.uses_infrastructure_encoder:
+        sides.append(("pointpillars.infrastructure_pillars", cfg.infrastructure_pillars))
+    for key, pillars in sides:
+        _check_pillars(key, pillars)
+    t = cfg.trunk
+    for name in ("stage_channels", "stage_strides", "stage_layers"):
+        _require(f"pointpillars.trunk.{name}", getattr(t, name), lambda v: v >= 1, "integers >= 1", integer=True)
+    if not len(t.stage_channels) == len(t.stage_strides) == len(t.stage_layers):
+        raise ConfigError(f"pointpillars.trunk: stage_channels, stage_strides and stage_layers need one entry per "
+                          f"stage, got {len(t.stage_channels)}, {len(t.stage_strides)}, {len(t.stage_layers)}")
+    _require("pointpillars.trunk.fpn_channels", t.fpn_channels, lambda v: v >= 1, "an integer >= 1", integer=True)
+    _require("pointpillars.trunk.extra_levels", t.extra_levels, lambda v: v >= 0, "an integer >= 0", integer=True)
+    _require("pointpillars.trunk.bn_momentum", t.bn_momentum, lambda v: 0 <= v <= 1, "a value in [0, 1]")
+    for key, pillars in sides:
+        _check_grid(key, pillars, cfg.head_stride)
+    a = cfg.anchors
+    for name in ("z_vehicle", "z_infrastructure", "rotations"):
+        _require(f"pointpillars.anchors.{name}", getattr(a, name), lambda v: True, "finite numbers")
+    for name in ("lengths", "widths", "heights"):
+        _require(f"pointpillars.anchors.{name}", getattr(a, name), lambda v: v > 0, "sizes > 0 (metres)")
+    loss = cfg.loss
+    _require("pointpillars.loss.focal_alpha", loss.focal_alpha, lambda v: 0 <= v <= 1, "a value in [0, 1]")
+    for name in ("focal_gamma", "cls_weight", "box_weight", "dir_weight", "smooth_l1_beta", "code_weights"):
+        _require(f"pointpillars.loss.{name}", getattr(loss, name), lambda v: v >= 0, "values >= 0")
+    _require("pointpillars.loss.dir_offset", loss.dir_offset, lambda v: True, "a finite number (radians)")
+    _require("pointpillars.score_threshold", cfg.score_threshold, lambda v: 0 <= v <= 1, "a value in [0, 1]")
 
 
 def _from_letvic(model: ModelConfig, fusion: FusionMode) -> PointPillarsConfig:
