@@ -237,6 +237,17 @@ def test_numeric_flag_out_of_range_is_refused(tmp_path, capsys, argv, flag):
     assert "got" in line
 
 
+@pytest.mark.parametrize("flags, named", [
+    (["--seconds", "1e9"], "seconds must be in (0, 600]"),  # finite, but 2e10 traffic steps
+    (["--frame-rate", "1e6"], "frame_rate_hz"),
+    (["--vehicle-beams", "100000"], "vehicle_lidar.beams"),
+    (["--sequences", "1000000"], "sequences"),
+])
+def test_simulate_values_beyond_the_simulator_are_named(tmp_path, capsys, flags, named):
+    _fails(capsys, ["simulate", tmp_path / "s", *flags], named)
+    assert not (tmp_path / "s").exists()
+
+
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf", "NaN"])
 def test_set_non_finite_value_is_refused(tmp_path, capsys, value):
     _fails(capsys, ["train", "--data", FIXTURE, "--out", tmp_path / "r", "--preset", "tiny",

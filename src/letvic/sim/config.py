@@ -8,12 +8,48 @@ noise) is a field here with its unit; ``preset(name)`` returns a ready ``SimConf
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from letvic.errors import ConfigError
 
 
 BEAM_LAYOUTS: tuple[str, ...] = ("uniform", "dense_horizon")
+
+#: upper bounds that keep a simulation finite in time and memory (a real LiDAR has at most 128 beams
+#: and an azimuth step of about 0.1 degrees; SPD's sequences last 10-20 s at 10 Hz)
+MAX_BEAMS: int = 512
+MIN_AZIMUTH_RES_DEG: float = 0.01
+MAX_SEQUENCE_SECONDS: float = 600.0
+MAX_FRAME_RATE_HZ: float = 100.0
+MAX_SEQUENCES: int = 10000
+
+
+def check_numbers(cfg: object, prefix: str = "") -> None:
+    """Refuse a non-finite number in any numeric field of the dataclass ``cfg`` (tuples entry by entry), and
+    a non-integer where the field's default is an integer, naming the field as ``PREFIXNAME``."""
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        default = f.default if f.default is not dataclasses.MISSING else None
+        values = value if isinstance(value, tuple) else (value,)
+        if isinstance(default, tuple) and default:
+            defaults = default if len(default) == len(values) else (default[0],) * len(values)
+        else:
+            defaults = (default,) * len(values)
+        for v, d in zip(values, defaults):
+            if isinstance(d, bool) or isinstance(d, str) or d is None or dataclasses.is_dataclass(d):
+                continue
+            if isinstance(d, int) and (isinstance(v, bool) or not isinstance(v, int)):
+                raise ConfigError(f"{prefix}{f.name}: expected an integer, got {value!r}")
+            if isinstance(d, float) and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+                raise ConfigError(f"{prefix}{f.name}: expected a finite number, got {value!r}")
+
+
+def _check_span(name: str, span: tuple, low: float, strict: bool = False) -> None:
+    """A (min, max) pair with ``low <= min <= max`` (``low < min`` when ``strict``)."""
+    if len(span) != 2 or not (span[0] > low if strict else span[0] >= low) or span[1] < span[0]:
+        raise ConfigError(f"{name} must be (min, max) with {'min > ' if strict else 'min >= '}{low:g} and max >= min, "
+                          f"got {span}")
 
 
 @dataclass(frozen=True)
@@ -47,14 +83,21 @@ class LidarConfig:
     beam_layout: str = "uniform"
 
     def validate(self, name: str) -> None:
-        if self.beams < 1:
-            raise ConfigError(f"{name}.beams must be >= 1, got {self.beams}")
-        if not self.elevation_max_deg > self.elevation_min_deg:
-            raise ConfigError(f"{name}: elevation_max_deg must exceed elevation_min_deg")
-        if not 0 < self.azimuth_fov_deg <= 360 or self.azimuth_res_deg <= 0:
-            raise ConfigError(f"{name}: azimuth_fov_deg must be in (0, 360] and azimuth_res_deg > 0")
+        """Raise ``ConfigError`` naming ``name.FIELD`` when a value is not finite or out of range."""
+        check_numbers(self, f"{name}.")
+        if not 1 <= self.beams <= MAX_BEAMS:
+            raise ConfigError(f"{name}.beams must be in [1, {MAX_BEAMS}], got {self.beams}")
+        if not -90 <= self.elevation_min_deg < self.elevation_max_deg <= 90:
+            raise ConfigError(f"{name}: need -90 <= elevation_min_deg < elevation_max_deg <= 90, got "
+                              f"{self.elevation_min_deg}, {self.elevation_max_deg}")
+        if not 0 < self.azimuth_fov_deg <= 360 or not MIN_AZIMUTH_RES_DEG <= self.azimuth_res_deg <= self.azimuth_fov_deg:
+            raise ConfigError(f"{name}: azimuth_fov_deg must be in (0, 360] and azimuth_res_deg in "
+                              f"[{MIN_AZIMUTH_RES_DEG:g}, azimuth_fov_deg], got {self.azimuth_fov_deg}, {self.azimuth_res_deg}")
         if self.max_range_m <= 0 or self.range_noise_m < 0 or not 0 <= self.dropout < 1:
             raise ConfigError(f"{name}: need max_range_m > 0, range_noise_m >= 0, 0 <= dropout < 1")
+        if self.height_m < 0 or not -90 <= self.pitch_deg <= 90:
+            raise ConfigError(f"{name}: need height_m >= 0 and pitch_deg in [-90, 90], got {self.height_m}, "
+                              f"{self.pitch_deg}")
         if self.beam_layout not in BEAM_LAYOUTS:
             raise ConfigError(f"{name}.beam_layout must be one of {', '.join(BEAM_LAYOUTS)}, got {self.beam_layout!r}")
 
@@ -164,11 +207,19 @@ class SimConfig:
         self.validate()
 
     def validate(self) -> None:
-        """Raise ``ConfigError`` naming the field when a value is out of range."""
-        if self.sequences < 1:
-            raise ConfigError(f"sequences must be >= 1, got {self.sequences}")
-        if self.seconds <= 0 or self.frame_rate_hz <= 0:
-            raise ConfigError(f"seconds and frame_rate_hz must be > 0, got {self.seconds}, {self.frame_rate_hz}")
+        """Raise ``ConfigError`` naming the field when a value is not finite (every numeric field, tuples
+        entry by entry, and those of both LiDARs), not an integer where one is expected, or out of range."""
+        if not isinstance(self.vehicle_lidar, LidarConfig) or not isinstance(self.infrastructure_lidar, LidarConfig):
+            raise ConfigError("vehicle_lidar and infrastructure_lidar must be LidarConfig values")
+        check_numbers(self)
+        if not 1 <= self.sequences <= MAX_SEQUENCES:
+            raise ConfigError(f"sequences must be in [1, {MAX_SEQUENCES}], got {self.sequences}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be >= 0, got {self.seed}")
+        if not 0 < self.seconds <= MAX_SEQUENCE_SECONDS:
+            raise ConfigError(f"seconds must be in (0, {MAX_SEQUENCE_SECONDS:g}], got {self.seconds}")
+        if not 0 < self.frame_rate_hz <= MAX_FRAME_RATE_HZ:
+            raise ConfigError(f"frame_rate_hz must be in (0, {MAX_FRAME_RATE_HZ:g}], got {self.frame_rate_hz}")
         if len(self.split_fractions) != 3 or min(self.split_fractions) < 0 or sum(self.split_fractions) <= 0:
             raise ConfigError(f"split_fractions must be 3 non-negative shares, got {self.split_fractions}")
         if not 0 <= self.infra_phase_max_s < 1.0 / self.frame_rate_hz:
@@ -193,6 +244,15 @@ class SimConfig:
             raise ConfigError(f"lanes_per_direction must satisfy 1 <= min <= max <= 4, got {self.lanes_per_direction}")
         if self.ego_speed_mps[0] <= 0 or self.ego_speed_mps[1] < self.ego_speed_mps[0]:
             raise ConfigError(f"ego_speed_mps must be (min > 0, max >= min), got {self.ego_speed_mps}")
+        for name in ("pedestrians", "parked_per_curb", "clutter_per_corner", "ego_start_m"):
+            _check_span(name, getattr(self, name), 0)
+        _check_span("signal_green_s", self.signal_green_s, 0, strict=True)
+        if self.vehicle_rate_per_lane_hz < 0:
+            raise ConfigError(f"vehicle_rate_per_lane_hz must be >= 0, got {self.vehicle_rate_per_lane_hz}")
+        if not 0 <= self.cyclist_share <= 1:
+            raise ConfigError(f"cyclist_share must be in [0, 1], got {self.cyclist_share}")
+        if not 0 <= self.warmup_s <= MAX_SEQUENCE_SECONDS:
+            raise ConfigError(f"warmup_s must be in [0, {MAX_SEQUENCE_SECONDS:g}], got {self.warmup_s}")
         if self.infra_roadside_m < 0 or self.infra_corner_offset_m < 0:
             raise ConfigError("infra_roadside_m and infra_corner_offset_m must be >= 0")
         if self.sim_dt_s <= 0 or self.sim_dt_s > 0.2:
