@@ -26,6 +26,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("letvic.commands.demo", "simulate, track with the shipped LET-VIC and LET-V, evaluate, draw"),
     "record": ("letvic.commands.record", "record a run in 3-D over time for Rerun (.rrd) or Foxglove (.mcap)"),
     "benchmark": ("letvic.commands.benchmark", "the paper's tables (latency, CEC, sparse), cost and visuals, cached"),
+    "keys": ("letvic.commands.keys", "make an Ed25519 key pair for a roadside unit (signs its messages)"),
 }
 
 
