@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Create .venv (if absent) and install letvic with its test extras. Torch is installed first from the
-# CPU build (`torch==2.13.0`); any torch 2.x >= 2.2 already in the venv is kept. A venv this script
-# already set up for this checkout and this pyproject.toml is reused without calling pip, so that the
-# commands built on it also run offline and in a read-only checkout.
+# Create .venv (if absent) and install letvic with its test extras (dev, and viz3d for the recording
+# tests). Torch is installed first from the CPU build (`torch==2.13.0`); any torch 2.x >= 2.2 already
+# in the venv is kept. A venv this script already set up for this checkout and this pyproject.toml is
+# reused without calling pip, so that the commands built on it also run offline and in a read-only
+# checkout.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then
@@ -18,5 +19,5 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$wanted" ] \
 fi
 python -m pip install --quiet --upgrade pip
 python -c "import torch" 2>/dev/null || python -m pip install --quiet torch==2.13.0
-python -m pip install --quiet -e ".[dev]"
+python -m pip install --quiet -e ".[dev,viz3d]"
 printf '%s\n' "$wanted" > "$stamp"

@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "them all)")
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="also record the run in 3-D over time: FILE.rrd (Rerun) or FILE.mcap (Foxglove); needs "
+                        'pip install -e ".[viz3d]" (docs/visualisation.md)')
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
     from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_frame_detector
     from letvic.baselines.pointpillars.detector import PointPillars
-    from letvic.commands.track import check_outputs, write_result_pair
+    from letvic.commands.track import check_outputs, check_record, detection_path, write_result_pair
     from letvic.data.latency import LatencyConvention
     from letvic.data.formats import open_dataset
     from letvic.engine.distributed import pick_device
@@ -51,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     device = pick_device(args.device)
     out = check_outputs(args.out, inputs=[args.detector])
+    record = check_record(args.record, [args.detector, out, detection_path(out)])
     detector = load_frame_detector(args.detector, device)
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
@@ -74,4 +78,10 @@ def run(args: argparse.Namespace) -> int:
           f"vehicle-only frames (no infrastructure sweep, or a vehicle-only detector): {run_.vehicle_only_frames}; "
           f"frames capped at the protocol's box limit: {run_.capped_frames}")
     print(f"wrote {tracking} and {detection}")
+    if record is not None:
+        from letvic.viz.record.recorder import record_run
+
+        summary = record_run(ds, {p.frame_id: p for p in run_.tracking}, record, vehicle_only=detector.vehicle_only,
+                             progress=not args.no_progress)
+        print(f"wrote {summary.path} ({summary.frames} frames)")
     return 0

@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--draw-frames", type=number(int, at_least=0), default=30, help="frames to draw (0: none)")
     p.add_argument("--seed", type=number(int, at_least=0), default=0, help="simulator seed")
     p.add_argument("--device", default="auto")
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="also record the first model's (LET-VIC's) run in 3-D over time: FILE.rrd (Rerun) or "
+                        'FILE.mcap (Foxglove); needs pip install -e ".[viz3d]" (docs/visualisation.md)')
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -34,14 +37,19 @@ def run(args: argparse.Namespace) -> int:
     from letvic.outputs import output_dir
 
     output_dir(args.out, "--out")  # before any work: not a file, not under one
+    if args.record is not None:
+        from letvic.viz.record.recorder import check_recording_path
+
+        check_recording_path(args.record, "--record")
     models = {"LET-VIC": Path(args.letvic) if args.letvic else SHIPPED["LET-VIC"],
               "LET-V": Path(args.letv) if args.letv else SHIPPED["LET-V"]}
     cfg = DemoConfig(out=Path(args.out), data=Path(args.data) if args.data else None, split=args.split,
                      models=models, latency_frames=args.latency_frames, draw_frames=args.draw_frames,
-                     seed=args.seed, device=args.device)
+                     seed=args.seed, device=args.device, record=Path(args.record) if args.record else None)
     report = run_demo(cfg, progress=not args.no_progress)
     print(f"\ndata: {report.data}  split: {cfg.split}  latency: {100 * cfg.latency_frames} ms")
     print(report.table())
     print(f"\nwrote {cfg.out}/metrics.json, results files, {len(report.pngs)} PNG frames in {cfg.out}/frames"
-          + (f", {report.gif}" if report.gif else "") + f"  ({report.seconds:.0f} s)")
+          + (f", {report.gif}" if report.gif else "") + (f", {report.recording}" if report.recording else "")
+          + f"  ({report.seconds:.0f} s)")
     return 0

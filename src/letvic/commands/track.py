@@ -26,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override an inference setting of the checkpoint's TrackingConfig, e.g. "
                         "tracking.birth_score=0.3 or tracking.duplicate_radius=0.5 (repeatable)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="also record the run in 3-D over time: FILE.rrd (Rerun) or FILE.mcap (Foxglove); needs "
+                        'pip install -e ".[viz3d]" (docs/visualisation.md)')
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -56,6 +59,15 @@ def check_outputs(out, inputs=()):
     return out
 
 
+def check_record(path, inputs=()):
+    """``--record FILE`` checked before any work (suffix, its library, a writable place); None when not given."""
+    if path is None:
+        return None
+    from letvic.viz.record.recorder import check_recording_path
+
+    return check_recording_path(path, "--record", inputs)
+
+
 def run(args: argparse.Namespace) -> int:
     from letvic.data.latency import LatencyConvention
     from letvic.data.formats import open_dataset
@@ -67,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
 
     device = pick_device(args.device)
     out = check_outputs(args.out, inputs=[args.checkpoint])
+    record = check_record(args.record, [args.checkpoint, out, detection_path(out)])
     model = with_tracking_overrides(load_model(args.checkpoint, device), args.overrides)
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
@@ -82,4 +95,12 @@ def run(args: argparse.Namespace) -> int:
           f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}; "
           f"frames capped at the protocol's box limit: {run_.capped_frames}")
     print(f"wrote {tracking} and {detection}")
+    if record is not None:
+        from letvic.viz.record.recorder import record_run
+
+        uses_infrastructure = model.cfg.use_infrastructure
+        summary = record_run(ds, {p.frame_id: p for p in run_.tracking}, record,
+                             vehicle_only=lambda f: f.infrastructure is None or not uses_infrastructure,
+                             progress=not args.no_progress)
+        print(f"wrote {summary.path} ({summary.frames} frames)")
     return 0

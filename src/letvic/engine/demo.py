@@ -33,6 +33,7 @@ class DemoConfig:
     draw_frames: how many frames of the first sequence to draw (0: none).
     seed: simulator seed.
     device: "auto", "cpu", "cuda".
+    record: a 3-D recording (.rrd / .mcap) of the first model's run over the split, or None.
     """
 
     out: Path = Path("demo_out")
@@ -43,6 +44,7 @@ class DemoConfig:
     draw_frames: int = 30
     seed: int = 0
     device: str = "auto"
+    record: Path | None = None
 
 
 @dataclass
@@ -54,6 +56,7 @@ class DemoReport:
     pngs: list[Path]
     gif: Path | None
     seconds: float
+    recording: Path | None = None
 
     def table(self) -> str:
         keys = ("mAP", "AMOTA", "AMOTP", "MOTA", "IDS", "ms_per_frame")
@@ -124,4 +127,11 @@ def run_demo(cfg: DemoConfig, progress: bool = True) -> DemoReport:
             panels = [Panel(name, runs[name][frame.frame_id], uses_inf[name]) for name in cfg.models]
             pngs.append(plot_panels(frame, panels, cfg.out / "frames" / f"{frame.frame_id}.png"))
     gif = write_gif(pngs, cfg.out / "tracks.gif") if pngs else None
-    return DemoReport(root, metrics, pngs, gif, time.perf_counter() - start)
+    recording = None
+    if cfg.record is not None:
+        from letvic.viz.record.recorder import record_run
+
+        name = next(iter(cfg.models))
+        recording = record_run(dataset, runs[name], cfg.record, progress=progress,
+                               vehicle_only=lambda f: f.infrastructure is None or not uses_inf[name]).path
+    return DemoReport(root, metrics, pngs, gif, time.perf_counter() - start, recording)
