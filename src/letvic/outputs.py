@@ -102,7 +102,7 @@ def write_together(writes: list[tuple[Path, Callable[[Path], object]]]) -> list[
             if os.path.exists(tmp):
                 os.unlink(tmp)
         raise
-    return [dest for _, dest in writes]
+    return [dest for dest, _ in writes]
 
 
 def replace_dir(path: str | Path, build: Callable[[Path], object]) -> object:
