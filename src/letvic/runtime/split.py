@@ -90,3 +90,12 @@ def vehicle_inputs(model: LETVIC, vehicle: AgentFrame, state: TrackState, receiv
                    T_inf_from_veh=torch.as_tensor(invert(T_veh_from_inf), **f32).reshape(1, 4, 4),
                    infrastructure_time_offset_s=torch.tensor([float(vehicle.timestamp - received.capture_time_s)],
                                                              **f32))
+
+
+@torch.no_grad()
+def roadside_shapes(model: LETVIC) -> list[tuple[int, int, int]] | None:
+    """The (channels, rows, cols) of each map the model's roadside half produces (what the vehicle accepts);
+    None for a LET-V model."""
+    if not model.cfg.use_infrastructure:
+        return None
+    return [tuple(lv.shape[1:]) for lv in model.eval().roadside_features(torch.zeros(1, 4, device=model.device))]
