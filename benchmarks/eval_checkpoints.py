@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Detection and tracking figures of LET-VIC checkpoints on one split, one line (or JSON object) each:
 mAP, AMOTA, AMOTP, IDS, and the car row that docs/training.md follows (AP, AP at 0.5 / 1 / 2 / 4 m,
-ATE, AOE) plus every class's AP - the same numbers as ``letvic track`` + ``letvic evaluate``.
+ATE, AOE, AVE) plus every class's AP - the same numbers as ``letvic track`` + ``letvic evaluate``.
 
 Usage: python benchmarks/eval_checkpoints.py CKPT [CKPT ...] --data ROOT [--split val] [--latency-frames K]
        [--threads 1] [--json] [--set tracking.KEY=VALUE ...]
@@ -39,6 +39,7 @@ def figures(checkpoint: str, dataset: SPDDataset, gt, overrides: list[str] | Non
     if car is not None:
         out["car"] = {"AP_by_threshold": {f"{k:g}": v for k, v in car.ap_by_threshold.items()},
                       "ATE": s["per_class"]["car"]["ATE"], "AOE": s["per_class"]["car"]["AOE"],
+                      "AVE": s["per_class"]["car"].get("AVE"),
                       "AMOTA": s["per_class"]["car"].get("AMOTA")}
     return out
 
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             aps = " / ".join(f"{v:.3f}" for v in car.get("AP_by_threshold", {}).values())
             print(f"{ckpt}: mAP {f['mAP']:.3f} AMOTA {f['AMOTA'] or 0:.3f} AMOTP {f['AMOTP'] or 0:.3f} "
                   f"IDS {f['IDS'] or 0:.0f} | car AP@0.5/1/2/4 m {aps} ATE {car.get('ATE') or 0:.3f} "
-                  f"AOE {car.get('AOE') or 0:.3f} AMOTA {car.get('AMOTA') or 0:.3f} | AP "
+                  f"AOE {car.get('AOE') or 0:.3f} AVE {car.get('AVE') or 0:.3f} AMOTA {car.get('AMOTA') or 0:.3f} | AP "
                   + " ".join(f"{n} {v:.3f}" for n, v in f["AP"].items()) + f" | {f['ms_per_frame']:.0f} ms/frame",
                   flush=True)
     except LetvicError as exc:

@@ -6,7 +6,7 @@ AMOTA first) and, with ``--write OUT``, a copy of the checkpoint whose metadata 
 
     python benchmarks/tune_lifecycle.py runs/letvic_small_s2/final.safetensors --data /work/data/sim_benchmark \\
         --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --refresh-min 0,3 \\
-        --refresh-score 0,1 --refresh-class 0,1 --write OUT.safetensors
+        --refresh-score 0,1 --refresh-class 0,1 --velocity-gain 0,0.3 --write OUT.safetensors
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refresh-min", help="refresh_min_m values (metres)")
     p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
     p.add_argument("--refresh-class", help="refresh_class values: 0 (off), 1 (on)")
+    p.add_argument("--velocity-gain", help="velocity_gain values in [0, 1] (0: the head's velocity)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -50,7 +51,8 @@ def main(argv: list[str] | None = None) -> int:
                               "miss_score": _values(args.miss), "max_misses": _values(args.max_misses),
                               "refresh_radius": _values(args.refresh), "refresh_min_m": _values(args.refresh_min),
                               "refresh_score": _values(args.refresh_score),
-                              "refresh_class": _values(args.refresh_class)}.items()
+                              "refresh_class": _values(args.refresh_class),
+                              "velocity_gain": _values(args.velocity_gain)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

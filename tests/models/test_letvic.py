@@ -207,6 +207,32 @@ def test_confirmed_scores_and_classes_of_the_assignment_are_the_reported_ones(mo
     assert (o2.labels == 1).all() and (o2.state.labels == 1).all()
 
 
+
+def test_filtered_velocities_are_reported_and_carried(model):
+    model.eval()
+    plain = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0))
+    seen = {}
+
+    class _Spy:  # the lifecycle with a velocity gain, recording what it was given
+        def assign(self, candidates, gt):
+            seen["candidates"] = candidates
+            return Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0,
+                                            velocity_gain=1.0)).assign(candidates, gt)
+
+    with torch.no_grad():
+        o1 = model.step(_frame(0.0), model.initial_state(), plain)
+        o2 = model.step(_frame(0.1, seed=1), o1.state, _Spy())
+    c = seen["candidates"]
+    t = len(o1.state)
+    assert c.dt == pytest.approx(0.1) and c.prior_boxes.shape == (t, 9)
+    measured = (o2.boxes[:t, :2] - c.prior_boxes[:, :2]) / 0.1
+    measured = measured * (40.0 / measured.norm(dim=-1, keepdim=True).clamp_min(40.0))
+    assert torch.allclose(o2.boxes[:t, 7:9], measured, atol=1e-4)  # gain 1: the measured motion
+    assert torch.allclose(o2.boxes[t:, 7:9], c.boxes[t:, 7:9])  # detect queries keep the head's
+    kept = o2.assignment.keep.nonzero().flatten().tolist()
+    rows = [kept.index(i) for i in range(t) if i in kept]
+    assert torch.allclose(o2.state.boxes[rows, 7:9], o2.boxes[[kept[r] for r in rows], 7:9])
+
 def test_bf16_autocast_runs(model):
     torch.manual_seed(0)
     m = LETVIC(model.cfg, bf16=True)

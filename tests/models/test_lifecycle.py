@@ -177,3 +177,56 @@ def test_refresh_class_takes_a_detection_of_another_class_and_reports_its_class(
     a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_score=True, refresh_class=True)).assign(c)
     assert a.box_from.tolist() == [1, 1] and a.ids.tolist() == [7, -1]
     assert a.labels.tolist() == [0, 0] and a.report.tolist() == [True, False]
+
+
+def _moving_track(prior_x, prior_vx, now_x, dt=0.1):
+    """One carried track (its previous box at ``prior_x`` moving at ``prior_vx``) and one far detect query."""
+    c = _cands([0.8, 0.9], [True, False], [7, -1], [0, 0])
+    c.boxes = _car_boxes([now_x, 30.0])
+    c.boxes[:, 7] = 1.0  # the velocity head's output
+    c.prior_boxes = _car_boxes([prior_x])
+    c.prior_boxes[:, 7] = prior_vx
+    c.dt = dt
+    return c
+
+
+def test_velocity_gain_is_off_by_default():
+    assert Lifecycle(TrackingConfig()).assign(_moving_track(0.0, 2.0, 0.5)).velocity is None
+
+
+def test_velocity_gain_moves_a_track_toward_its_measured_motion_and_leaves_births_alone():
+    # measured: (0.5 - 0.0) m / 0.1 s = 5 m/s; previous estimate 2 m/s; gain 0.5 -> 3.5 m/s
+    a = Lifecycle(TrackingConfig(velocity_gain=0.5)).assign(_moving_track(0.0, 2.0, 0.5))
+    assert torch.allclose(a.velocity[:, 0], torch.tensor([3.5, 1.0]))  # the detect query keeps the head's
+    assert torch.allclose(a.velocity[:, 1], torch.zeros(2))
+    full = Lifecycle(TrackingConfig(velocity_gain=1.0)).assign(_moving_track(0.0, 2.0, 0.5))
+    assert torch.allclose(full.velocity[0], torch.tensor([5.0, 0.0]))
+
+
+def test_velocity_gain_caps_the_measured_speed_and_needs_time_to_pass():
+    from letvic.models.lifecycle import MAX_MEASURED_SPEED
+
+    a = Lifecycle(TrackingConfig(velocity_gain=1.0)).assign(_moving_track(0.0, 0.0, 20.0))  # 200 m/s
+    assert torch.allclose(a.velocity[0], torch.tensor([MAX_MEASURED_SPEED, 0.0]))
+    assert Lifecycle(TrackingConfig(velocity_gain=1.0)).assign(_moving_track(0.0, 0.0, 0.5, dt=0.0)).velocity is None
+
+
+def test_velocity_gain_measures_on_the_refreshed_box():
+    c = _moving_track(0.0, 0.0, 1.0)  # the track query drifted to 1.0; a detection sees the car at 0.3
+    c.boxes[1, 0] = 0.3
+    a = Lifecycle(TrackingConfig(velocity_gain=1.0, refresh_radius=0.5)).assign(c)
+    assert a.box_from.tolist() == [1, 1] and torch.allclose(a.velocity[0], torch.tensor([3.0, 0.0]))
+
+
+def test_velocity_gain_outside_zero_one_is_refused():
+    from dataclasses import replace
+
+    import pytest
+
+    from letvic.errors import ConfigError
+    from letvic.models.config import check_model_ranges, tiny
+
+    cfg = tiny()
+    check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.0)))
+    with pytest.raises(ConfigError, match=r"model\.tracking\.velocity_gain.*\[0, 1\]"):
+        check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.5)))

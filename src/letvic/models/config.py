@@ -197,6 +197,11 @@ class TrackingConfig:
     that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`). With
     ``refresh_score`` a refreshed track's score becomes the larger of its own and the detect query's;
     with ``refresh_class`` the refresh ignores the track's class and the track reports the detection's.
+
+    ``velocity_gain``: at inference a carried track's velocity moves toward its measured one - this
+    frame's box centre minus last frame's (moved by the ego motion), over the time between them - by this
+    fraction each frame (an alpha filter; 0: off, the velocity head's output, as released). The estimate
+    is what the track reports and what advances its reference into the next frame.
     """
 
     birth_score: float = 0.4
@@ -211,6 +216,7 @@ class TrackingConfig:
     refresh_min_m: float = 0.0
     refresh_score: bool = False
     refresh_class: bool = False
+    velocity_gain: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -353,14 +359,15 @@ def preset(name: str) -> ModelConfig:
 #: model-config fields (by name, any section) that may be 0; every other integer size or count is >= 1
 _MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses"}
 #: float fields that are fractions: (low, high, high excluded)
-_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False)}
+_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False),
+              "velocity_gain": (0.0, 1.0, False)}
 
 
 def check_model_ranges(cfg: ModelConfig) -> None:
     """Refuse a model configuration whose sizes or weights are outside their meaning (the message names
     the key as ``model.SECTION.FIELD``): integer sizes and counts >= 1 (``extra_levels``,
     ``memory_bank_len``, ``max_misses`` >= 0), every tuple entry of a size likewise, pillar sizes > 0,
-    dropout in [0, 1), batch-norm momentum and focal alpha in [0, 1], every other number (loss weights,
+    dropout in [0, 1), batch-norm momentum, focal alpha and the velocity gain in [0, 1], every other number (loss weights,
     costs, radii, thresholds) >= 0, and each range's maximum above its minimum. Raises ConfigError."""
     for section in fields(cfg):
         sub = getattr(cfg, section.name)

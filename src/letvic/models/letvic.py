@@ -282,7 +282,8 @@ class LETVIC(nn.Module):
                                      else heatmap.offsets.float(),
                                      heatmap_shape=None if heatmap is None else dec_shape,
                                      anchor_xy=None if heatmap is None else
-                                     normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2])
+                                     normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2],
+                                     prior_boxes=state.boxes.detach().float(), dt=float(inputs.dt))
 
         # ---- the one place where training and inference differ: who assigns identities ----
         assignment = assigner.assign(candidates, inputs.gt)
@@ -297,6 +298,9 @@ class LETVIC(nn.Module):
         if assignment.labels is not None:  # classes taken from a refreshing detection
             labels = assignment.labels
             candidates = replace(candidates, labels=labels)
+        if assignment.velocity is not None:  # velocities filtered from the tracks' motion
+            boxes = torch.cat([boxes[:, :7], assignment.velocity.to(boxes.dtype)], dim=1)
+            candidates = replace(candidates, boxes=boxes)
 
         memory = empty = None
         if self.query_interaction.memory_bank is not None:

@@ -24,6 +24,13 @@ while the heatmap-born detection on the same object is classified afresh. Why th
 query's reference is advanced by its predicted velocity and the decoder barely re-localises it, so its
 centre error grows from frame to frame (docs/training.md "Track-query drift"), while a heatmap-born
 detect query is placed afresh every frame from the sub-cell offset.
+
+With ``TrackingConfig.velocity_gain`` g > 0 (not in the release) a carried track's velocity is filtered
+from its motion: v <- v + g x (v_measured - v), where v_measured is this frame's box centre (refreshed or
+not) minus the previous frame's box centre moved by the ego motion, over ``dt``, its magnitude capped at
+``MAX_MEASURED_SPEED``. A newborn track keeps the head's velocity. Why: the velocity head learns little on
+short CPU schedules (docs/training.md), and the velocity is what advances a track's reference into the
+next frame as well as what the results file reports (AVE).
 """
 
 from __future__ import annotations
@@ -33,6 +40,10 @@ import torch
 from letvic.models.config import TrackingConfig
 from letvic.models.duplicates import suppress_duplicates
 from letvic.models.track_state import IdentityAssignment, QueryCandidates
+
+#: measured speeds (m/s) are capped at this before filtering: a refresh that jumps to a neighbour must
+#: not fling a track's reference across the map
+MAX_MEASURED_SPEED = 40.0
 
 
 class Lifecycle:
@@ -74,6 +85,9 @@ class Lifecycle:
             dropped = cand[~unique]
             born[dropped] = False
             alive_track[dropped] = False
+        velocity = None
+        if cfg.velocity_gain > 0:
+            velocity = filtered_velocity(candidates, boxes, cfg.velocity_gain)
         n_born = int(born.sum())
         ids[born] = torch.arange(candidates.next_id, candidates.next_id + n_born, device=ids.device, dtype=ids.dtype)
         ids[~is_track & ~born] = -1
@@ -84,7 +98,31 @@ class Lifecycle:
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
                                   next_id=candidates.next_id + n_born, box_from=box_from,
                                   scores=scores if cfg.refresh_score and box_from is not None else None,
-                                  labels=labels if cfg.refresh_class and box_from is not None else None)
+                                  labels=labels if cfg.refresh_class and box_from is not None else None,
+                                  velocity=velocity)
+
+
+def filtered_velocity(candidates: QueryCandidates, boxes: torch.Tensor, gain: float) -> torch.Tensor | None:
+    """(N, 2) m/s: ``boxes``' velocities, those of the T incoming tracks moved toward their measured
+    motion by ``gain`` (the module docstring), or None where nothing can be measured (no tracks, no
+    previous boxes, ``dt`` <= 0).
+
+    Args:
+        candidates: this frame's queries; its ``prior_boxes`` (T, 9) and ``dt`` give the motion.
+        boxes: (N, 9) the boxes the queries report (after any refresh), vehicle frame.
+        gain: the filter's gain in (0, 1].
+    """
+    prior = candidates.prior_boxes
+    n_track = 0 if prior is None else prior.shape[0]
+    if n_track == 0 or candidates.dt <= 0:
+        return None
+    velocity = boxes[:, 7:9].detach().clone()
+    measured = (boxes[:n_track, :2].detach() - prior[:, :2]) / candidates.dt
+    speed = measured.norm(dim=-1, keepdim=True)
+    measured = measured * (MAX_MEASURED_SPEED / speed.clamp_min(MAX_MEASURED_SPEED))
+    old = prior[:, 7:9]
+    velocity[:n_track] = old + gain * (measured - old)
+    return velocity
 
 
 def _missed(scores: torch.Tensor, is_track: torch.Tensor, misses: torch.Tensor, miss_score: float) -> torch.Tensor:

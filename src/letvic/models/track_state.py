@@ -140,6 +140,9 @@ class QueryCandidates:
         anchor_xy: (N, 2) metric (x, y) of each query's initial reference with BEV-heatmap queries
             (else None): the matcher's centre cost then uses it instead of the predicted centre, so the
             query born at an object's cell is the one assigned to it (a stable, anchor-like assignment).
+        prior_boxes: (T, 9) the incoming tracks' boxes of the previous frame moved into this one by the ego
+            motion alone (centre, heading and velocity; not advanced by the velocity), or None.
+        dt: seconds since the previous frame (0 at a sequence's first frame).
     """
 
     is_track: Tensor
@@ -155,6 +158,8 @@ class QueryCandidates:
     heatmap_offsets: Tensor | None = None
     heatmap_shape: tuple[int, int] | None = None
     anchor_xy: Tensor | None = None
+    prior_boxes: Tensor | None = None
+    dt: float = 0.0
 
     def __len__(self) -> int:
         return self.is_track.shape[0]
@@ -182,6 +187,8 @@ class IdentityAssignment:
             else None.
         labels: (N,) the classes reported, when they differ from the queries' own (a refreshed track
             reporting its detection's class, ``TrackingConfig.refresh_class``), else None.
+        velocity: (N, 2) m/s, the velocities reported and carried on, when they differ from the queries' own
+            boxes' (tracks filtered from their measured motion, ``TrackingConfig.velocity_gain``), else None.
     """
 
     ids: Tensor
@@ -194,3 +201,4 @@ class IdentityAssignment:
     box_from: Tensor | None = None
     scores: Tensor | None = None
     labels: Tensor | None = None
+    velocity: Tensor | None = None
