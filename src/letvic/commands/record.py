@@ -23,7 +23,8 @@ def frame_range(text: str) -> tuple[int | None, int | None]:
         a = int(start) if start.strip() else None
         b = int(stop) if stop.strip() else None
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected A:B (frame positions, B exclusive, e.g. 0:50), got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected A:B (frame positions, B exclusive, e.g. 0:50), got {text!r}") from None
     if (a is not None and a < 0) or (b is not None and b < 0) or (a is not None and b is not None and b <= a):
         raise argparse.ArgumentTypeError(f"expected 0 <= A < B, got {text!r}")
     return a, b

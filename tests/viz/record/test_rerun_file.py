@@ -72,6 +72,8 @@ def test_ego_pose_is_a_transform(recording, dataset, read_rrd):
     rows = read_rrd(summary.path)["/world/ego"]
     first = dataset[0].vehicle.T_world_from_lidar
     second = dataset[1].vehicle.T_world_from_lidar
-    np.testing.assert_allclose(np.reshape(rows[0]["Transform3D:translation"], 3), 0.0, atol=1e-5)  # the sequence's map origin
-    np.testing.assert_allclose(np.reshape(rows[1]["Transform3D:translation"], 3), second[:3, 3] - first[:3, 3], atol=1e-3)
+    # the first frame of the sequence is the map origin
+    np.testing.assert_allclose(np.reshape(rows[0]["Transform3D:translation"], 3), 0.0, atol=1e-5)
+    np.testing.assert_allclose(np.reshape(rows[1]["Transform3D:translation"], 3), second[:3, 3] - first[:3, 3],
+                               atol=1e-3)
     np.testing.assert_allclose(np.array(rows[1]["Transform3D:mat3x3"]).reshape(3, 3).T, second[:3, :3], atol=1e-5)

@@ -218,7 +218,8 @@ def _predicted_boxes(predictions: FramePredictions | SampleBoxes | None, T_lidar
     elif boxes.frame != "vehicle_lidar":
         raise ValueError(f"predicted boxes must be in 'vehicle_lidar' or 'world', got {boxes.frame!r}")
     return RecordedBoxes(boxes, np.asarray(predictions.class_name, dtype=object),
-                         np.asarray(predictions.track_id, dtype=object), np.asarray(predictions.score, dtype=np.float64))
+                         np.asarray(predictions.track_id, dtype=object),
+                         np.asarray(predictions.score, dtype=np.float64))
 
 
 def recorded_frame(
@@ -255,7 +256,9 @@ def recorded_frame(
     latency = None if infra is None or only else float(frame.latency_s)
     age = None if only else (latency if message_age_s is None else float(message_age_s))
     gt = frame.gt
-    gt_boxes = gt.boxes if gt.boxes.frame == "vehicle_lidar" else gt.boxes.transform(T_lidar_from_world, "vehicle_lidar")
+    gt_boxes = gt.boxes
+    if gt_boxes.frame != "vehicle_lidar":
+        gt_boxes = gt_boxes.transform(T_lidar_from_world, "vehicle_lidar")
     recorded_gt = RecordedBoxes(gt_boxes, np.asarray(gt.class_name, dtype=object),
                                 np.asarray(gt.track_id, dtype=object), np.full(len(gt), np.nan))
     preds = _predicted_boxes(predictions, T_lidar_from_world, T_world_from_lidar)

@@ -154,7 +154,8 @@ def frame_info(frame: RecordedFrame) -> dict:
         "timestamp": _time(frame.timestamp), "sequence_id": frame.sequence_id, "frame_id": frame.frame_id,
         "infrastructure_frame_id": frame.infrastructure_frame_id, "vehicle_only": bool(frame.vehicle_only),
         "latency_s": frame.latency_s, "message_age_s": frame.message_age_s, "latency_frames": int(frame.latency_frames),
-        "vehicle_points": int(len(frame.vehicle_points)), "infrastructure_points": int(len(frame.infrastructure_points)),
+        "vehicle_points": int(len(frame.vehicle_points)),
+        "infrastructure_points": int(len(frame.infrastructure_points)),
         "gt_boxes": len(frame.gt), "predicted_boxes": len(frame.predictions), "map_origin": _vec(frame.map_origin),
     }
 

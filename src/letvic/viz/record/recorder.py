@@ -256,7 +256,8 @@ def record_run(
                 frame = dataset[i]
                 pred = predictions.get(frame.frame_id)
                 missing += pred is None
-                recorded = recorder.add_frame(frame, pred, vehicle_only=None if vehicle_only is None else bool(vehicle_only(frame)))
+                only = None if vehicle_only is None else bool(vehicle_only(frame))
+                recorded = recorder.add_frame(frame, pred, vehicle_only=only)
                 boxes += len(recorded.predictions)
                 gt += len(recorded.gt)
                 bar.update(1)

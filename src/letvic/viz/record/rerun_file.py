@@ -6,7 +6,8 @@ per-frame ``Transform3D``, so everything under it is logged in "vehicle_lidar" c
 - ``world/ego``: ``Transform3D`` T_map_from_lidar, the ego pose.
 - ``world/ego/points/vehicle``, ``world/ego/points/infrastructure``: ``Points3D`` (one colour per side;
   the infrastructure cloud is empty on frames without one).
-- ``world/ego/gt``: ``Boxes3D``, the cooperative ground truth (labels "track id, class").
+- ``world/ego/gt``: ``Boxes3D``, the cooperative ground truth (labels "track id, class", not drawn by
+  default: they would cover the predictions' labels).
 - ``world/ego/tracks``: ``Boxes3D``, the predictions (labels "track id, class, score", a stable colour per
   track id, class ids of :data:`~letvic.viz.record.content.CLASS_IDS`).
 - ``world/ego/trajectories``: ``LineStrips3D``, each current track's recent centres.
@@ -74,7 +75,7 @@ class RerunFile:
         self._rec.log("world", rr.AnnotationContext(classes), static=True)
         self._closed = False
 
-    def _boxes(self, boxes: RecordedBoxes, fixed: tuple[int, int, int] | None):
+    def _boxes(self, boxes: RecordedBoxes, fixed: tuple[int, int, int] | None, show_labels: bool):
         rr = self._rr
         b = boxes.boxes
         return rr.Boxes3D(
@@ -84,6 +85,7 @@ class RerunFile:
             colors=boxes.rgb(fixed),
             labels=boxes.labels(),
             class_ids=np.array([class_id(c) for c in boxes.class_name], dtype=np.uint16),
+            show_labels=show_labels,
         )
 
     def write(self, frame: RecordedFrame) -> None:
@@ -93,13 +95,14 @@ class RerunFile:
         rec.set_time(TIMELINE, timestamp=np.datetime64(int(round(frame.timestamp * 1e6)), "us"))
         rec.set_time(FRAME_TIMELINE, sequence=int(frame.index))
         T = frame.T_map_from_lidar
-        rec.log("world/ego", rr.Transform3D(translation=T[:3, 3].astype(np.float32), mat3x3=T[:3, :3].astype(np.float32)))
+        rec.log("world/ego", rr.Transform3D(translation=T[:3, 3].astype(np.float32),
+                                            mat3x3=T[:3, :3].astype(np.float32)))
         rec.log("world/ego/points/vehicle",
                 rr.Points3D(frame.vehicle_points[:, :3], colors=np.array(VEHICLE_RGB, dtype=np.uint8)))
         rec.log("world/ego/points/infrastructure",
                 rr.Points3D(frame.infrastructure_points[:, :3], colors=np.array(INFRASTRUCTURE_RGB, dtype=np.uint8)))
-        rec.log("world/ego/gt", self._boxes(frame.gt, GT_RGB))
-        rec.log("world/ego/tracks", self._boxes(frame.predictions, None))
+        rec.log("world/ego/gt", self._boxes(frame.gt, GT_RGB, show_labels=False))  # labels kept in the data, not drawn
+        rec.log("world/ego/tracks", self._boxes(frame.predictions, None, show_labels=True))
         ids = list(frame.trails)
         rec.log("world/ego/trajectories", rr.LineStrips3D(
             [frame.trails[t].astype(np.float32) for t in ids],
