@@ -50,3 +50,45 @@ def test_stage_log_records_and_lines():
     assert log.records[0].line() == "[track] m @ 0 ms: cached"
     assert log.records[1].line().startswith("[evaluate] m @ 0 ms: ran in 2.")
     assert log.ran_stages() == [log.records[1]]
+
+
+# ---------------------------------------------------------------------------------------------- issue 18
+
+def test_read_cached_trusts_only_what_parse_accepts(tmp_path, caplog):
+    import pytest
+
+    from letvic.suite.cache import CacheEntryError, entry_number, entry_object, read_cached
+
+    def parse(obj):
+        return entry_number(entry_object(obj, ("n",)), "n", integer=True, at_least=0)
+
+    log = StageLog(quiet=True)
+    path = tmp_path / "x.json"
+    assert read_cached(path, "s", log, parse) is None and log.invalid == []  # missing: not counted
+    path.write_text('{"n": 3}')
+    assert read_cached(path, "s", log, parse) == 3 and log.invalid == []
+    bad = ['{"n": -1}', '{"n": 2.5}', '{"n": true}', '{"n": NaN}', '{"m": 1}', '[3]', '{"n": 3', "[" * 50_000]
+    with caplog.at_level("WARNING", logger="letvic.suite"):
+        for text in bad:
+            path.write_text(text)
+            assert read_cached(path, "s", log, parse) is None
+        path.write_bytes(b"\xff\xfe")
+        assert read_cached(path, "s", log, parse) is None
+    assert len(log.invalid) == len(bad) + 1 and all(e.path == path and e.stage == "s" for e in log.invalid)
+    assert "'n'" in log.invalid[0].why and "RecursionError" in log.invalid[7].why
+    assert len([r for r in caplog.records if "re-computing" in r.getMessage()]) == 1  # logged once per file
+    with pytest.raises(CacheEntryError, match="missing 'a', 'b'"):
+        entry_object({}, ("a", "b"))
+
+
+def test_an_unreadable_key_file_is_counted_when_a_log_is_given(tmp_path):
+    folder = tmp_path / "stage"
+    mark_done(folder, "track", "k")
+    log = StageLog(quiet=True)
+    assert is_fresh(folder, "track", "other", log) is False and log.invalid == []  # stale: not an error
+    for text in ("{not json", '{"key": 5}', "[" * 50_000):
+        key_path(folder, "track").write_text(text)
+        assert is_fresh(folder, "track", "k", log) is False
+    assert len(log.invalid) == 3 and all(e.path == key_path(folder, "track") for e in log.invalid)
+    assert is_fresh(folder, "track", "k") is False  # without a log: the same answer, not counted
+    assert len(log.invalid) == 3

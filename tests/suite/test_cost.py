@@ -55,3 +55,22 @@ def test_run_frames_times_each_frame_of_a_letvic_and_a_pointpillars_run(tmp_path
     assert detector.state.timestamp is not None  # the model stepped through the frames (its state moved on)
     for seconds in (letvic_seconds, pp_seconds, diag_seconds):
         assert len(seconds) == 3 and all(s > 0 for s in seconds)
+
+
+def test_a_cached_cost_row_is_checked_field_by_field():
+    """issue 18: cost.json is read back only when it holds a CostRow; anything else is re-measured."""
+    from letvic.suite.cost import parse_cost_row
+    from letvic.suite.rows import CostRow
+
+    row = CostRow("m", "M", parameters=10, macs=None, ms_per_frame=1.5, peak_memory_mb=2.0, sent_bytes_fp32=4.0,
+                  device="cpu", what_is_sent="boxes")
+    assert parse_cost_row(row.to_json()) == row
+    assert parse_cost_row({"model": "m", "display": "M"}) == CostRow("m", "M")  # fields it lacks: defaults
+    for change in ({"parameters": -1}, {"parameters": 1.5}, {"ms_per_frame": "fast"}, {"peak_memory_mb": -2.0},
+                   {"display": 3}, {"colour": "red"}, {"ms_per_frame": float("nan")}):
+        with pytest.raises(ValueError, match=next(iter(change))):
+            parse_cost_row(row.to_json() | change)
+    with pytest.raises(ValueError, match="missing 'display'"):
+        parse_cost_row({"model": "m"})
+    with pytest.raises(ValueError, match="JSON object"):
+        parse_cost_row(["m", "M"])

@@ -70,3 +70,20 @@ def test_given_data_whose_scenes_the_simulator_no_longer_writes_is_refused_with_
     assert not clean.available
     assert f"frame {frame}: {len(boxes) - 1} vs {len(boxes)} GT boxes" in clean.reason
     assert "older simulator" in clean.reason and "--clean-data" in clean.reason
+
+
+def test_a_cached_gt_check_is_recomputed_when_invalid(tmp_path):
+    """issue 18: gt_check.json holding anything but {identical: bool, why: str} is not trusted."""
+    from letvic.suite.datasets import SuiteDataset
+
+    fixture = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
+    main = SuiteDataset(DataKind.MAIN, fixture, "a")
+    clean = SuiteDataset(DataKind.CLEAN, fixture, "b")
+    log = StageLog(quiet=True)
+    assert checked_same_ground_truth(main, clean, "val", tmp_path, log) == (True, "")
+    assert checked_same_ground_truth(main, clean, "val", tmp_path, log) == (True, "") and log.records[-1].cached
+    for text in ('{"identical": "yes", "why": ""}', '{"why": ""}', "[true]", "{"):
+        (tmp_path / "gt_check.json").write_text(text)
+        assert checked_same_ground_truth(main, clean, "val", tmp_path, log) == (True, "")
+        assert not log.records[-1].cached
+    assert len(log.invalid) == 4 and {e.stage for e in log.invalid} == {"check"}

@@ -26,13 +26,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.cache import (CacheEntryError, StageLog, entry_number, entry_object, entry_text, is_fresh, mark_done,
+                                read_cached, stage_key)
 from letvic.suite.config import ModelEntry, ModelKind
 from letvic.suite.datasets import SuiteDataset
 from letvic.suite.rows import CostRow
@@ -264,6 +266,27 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, row: CostRow) 
             row.sent_bytes_fp32, row.sent_bytes_fp16, row.what_is_sent = 0.0, 0.0, "nothing (vehicle only)"
 
 
+def parse_cost_row(obj) -> CostRow:
+    """A :class:`CostRow` from a ``cost.json`` this stage wrote: its fields and no others, names and
+    descriptions strings, counts non-negative integers, sizes and times finite numbers >= 0 (any may be
+    null where the row has none); :class:`CacheEntryError` otherwise."""
+    row = entry_object(obj, ("model", "display"))
+    known = {f.name for f in dataclasses.fields(CostRow)}
+    unknown = sorted(set(row) - known)
+    if unknown:
+        raise CacheEntryError(f"unknown field(s) {unknown}")
+    values = {}
+    for f in dataclasses.fields(CostRow):
+        if f.name not in row:
+            continue
+        if f.name in ("model", "display", "status", "device", "what_is_sent"):
+            values[f.name] = entry_text(row, f.name)
+        else:
+            values[f.name] = entry_number(row, f.name, integer=f.name in ("parameters", "macs"), at_least=0,
+                                          optional=True)
+    return CostRow(**values)
+
+
 def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_model, dataset: SuiteDataset,
                split: str, out: Path, device, frames: int, log: StageLog) -> CostRow:
     """The :class:`CostRow` of ``entry`` (cached in ``out/cost/<name>/cost.json``); ``checkpoint`` is
@@ -274,9 +297,9 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
     key = stage_key("cost", COST_VERSION, checkpoint=checkpoint_sha256, data=dataset.key, split=split,
                     device=str(device), frames=int(frames), threads=torch.get_num_threads())
     path = folder / "cost.json"
-    if is_fresh(folder, "cost", key) and path.is_file():
+    if is_fresh(folder, "cost", key, log) and (cached := read_cached(path, "cost", log, parse_cost_row)) is not None:
         log.cached("cost", entry.name)
-        return CostRow(**json.loads(path.read_text()))
+        return cached
     start = time.perf_counter()
     model = get_model()
     row = CostRow(entry.name, entry.display, parameters=int(sum(p.numel() for p in model.parameters())),

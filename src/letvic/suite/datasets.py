@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.cache import (CacheEntryError, StageLog, entry_object, entry_text, is_fresh, mark_done, read_cached,
+                                stage_key)
 from letvic.suite.config import DataKind, SuiteConfig
 
 SIMULATE_VERSION = 1
@@ -128,16 +129,24 @@ def same_ground_truth(root_a: Path, root_b: Path, split: str) -> tuple[bool, str
     return True, ""
 
 
+def _parse_gt_check(obj) -> tuple[bool, str]:
+    """(identical, why) of a ``gt_check.json``; :class:`CacheEntryError` unless ``identical`` is a boolean
+    and ``why`` a string."""
+    result = entry_object(obj, ("identical", "why"))
+    if not isinstance(result["identical"], bool):
+        raise CacheEntryError(f"'identical': expected true or false, got {result['identical']!r}")
+    return result["identical"], entry_text(result, "why")
+
+
 def checked_same_ground_truth(main: SuiteDataset, clean: SuiteDataset, split: str, folder: Path,
                               log: StageLog) -> tuple[bool, str]:
     """:func:`same_ground_truth` of two suite datasets, cached in ``folder`` by both dataset keys."""
     key = stage_key("gt_check", GT_CHECK_VERSION, main=main.key, clean=clean.key, split=split)
     record = folder / "gt_check.json"
     what = f"clean GT == main GT on {split}"
-    if is_fresh(folder, "gt_check", key) and record.is_file():
-        result = json.loads(record.read_text(encoding="utf-8"))
-        log.cached("check", f"{what}: {result['identical']}")
-        return bool(result["identical"]), str(result["why"])
+    if is_fresh(folder, "gt_check", key, log) and (cached := read_cached(record, "check", log, _parse_gt_check)):
+        log.cached("check", f"{what}: {cached[0]}")
+        return cached
     start = time.perf_counter()
     identical, why = same_ground_truth(main.root, clean.root, split)
     folder.mkdir(parents=True, exist_ok=True)

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from letvic.data.precision import fixed_tree
-from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.cache import (CacheEntryError, StageLog, entry_number, entry_object, is_fresh, mark_done, read_cached,
+                                stage_key)
 from letvic.suite.rows import METRICS
 from letvic.suite.tracking import TrackOutput
 
@@ -47,14 +48,32 @@ def row_metrics(summary: dict) -> dict[str, float | None]:
             "MOTA": summary.get("MOTA"), "IDS": summary.get("IDS")}
 
 
-def _cached_metrics(path: Path) -> dict[str, float | None] | None:
-    """The row metrics in a ``metrics.json`` this stage wrote, or None when the file is missing or is
-    not one (e.g. overwritten by ``letvic evaluate --out``): the stage then runs again."""
-    try:
-        metrics = json.loads(path.read_text(encoding="utf-8"))["metrics"]
-        return {k: metrics.get(k) for k in METRICS}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return None
+#: the values a metric of ``METRICS`` can take (nuScenes): scores and AMOTA in [0, 1], MOTA at most 1,
+#: AMOTP a distance in [0, 2] m (its cut-off), IDS a count
+_METRIC_BOUNDS = {"mAP": (0, 1), "mAP_car": (0, 1), "AMOTA": (0, 1), "AMOTA_car": (0, 1), "AMOTP": (0, 2),
+                  "AMOTP_car": (0, 2), "MOTA": (None, 1), "IDS": (0, None)}
+
+
+def parse_metrics(obj) -> dict[str, float | None]:
+    """The row metrics of a ``metrics.json`` this stage wrote: each of ``METRICS`` a finite number in its
+    range or null (a metric the file does not hold reads as null: not available); a
+    :class:`CacheEntryError` otherwise (e.g. the file was overwritten by ``letvic evaluate --out``, or
+    edited)."""
+    metrics = entry_object(entry_object(obj, ("metrics",))["metrics"])
+    out = {}
+    for k in METRICS:
+        lo, hi = _METRIC_BOUNDS[k]
+        value = entry_number(metrics, k, at_least=lo, at_most=hi, optional=True)
+        if k == "IDS" and value is not None and value != int(value):
+            raise CacheEntryError(f"'IDS': expected a whole count, got {value!r}")
+        out[k] = value
+    return out
+
+
+def _cached_metrics(path: Path, log: StageLog) -> dict[str, float | None] | None:
+    """The row metrics in ``path``, or None when it is missing or not valid (:func:`parse_metrics`; counted
+    in ``log.invalid``): the stage then runs again."""
+    return read_cached(path, "evaluate", log, parse_metrics)
 
 
 def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthCache, log: StageLog,
@@ -64,7 +83,7 @@ def evaluate_stage(track: TrackOutput, root: Path, split: str, gts: GroundTruthC
 
     key = stage_key("evaluate", EVALUATE_VERSION, track=track.key, protocol=SPD_NUSCENES_V1.name)
     out = track.folder / "metrics.json"
-    if is_fresh(track.folder, "evaluate", key) and (cached := _cached_metrics(out)) is not None:
+    if is_fresh(track.folder, "evaluate", key, log) and (cached := _cached_metrics(out, log)) is not None:
         log.cached("evaluate", what)
         return cached
     from letvic.eval.metrics import evaluate_detection, evaluate_tracking, summary_json

@@ -203,6 +203,7 @@ def run_benchmark(cfg: SuiteConfig, log: StageLog | None = None) -> SuiteReport:
         "plots": {k: str(v) for k, v in plots.items()}, "visual": [str(p) for p in pngs],
         "gif": str(gif) if gif else None,
         "stages": [{"stage": r.stage, "what": r.what, "cached": r.cached, "seconds": r.seconds} for r in log.records],
+        "recomputed_cache_entries": [{"stage": e.stage, "path": str(e.path), "why": e.why} for e in log.invalid],
     }), indent=2, default=str), encoding="utf-8")
     results_md = out / "results.md"
     results_md.write_text(render_markdown(rows, costs, {n: c.to_json() for n, c in checkpoints.items()},

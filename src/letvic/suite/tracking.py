@@ -5,11 +5,17 @@ LET-VIC / LET-V run through :func:`letvic.engine.inference.track_dataset`; Point
 LET-VIC checkpoint), through :func:`letvic.baselines.pipeline.detect_and_track` (AB3DMOT, default
 tracker config), imported here lazily. The output folder ``out/track/<dataset>/<model>/<latency>ms/``
 holds ``tracking.json``, ``detection.json`` (nuScenes results files, world frame), ``run.json``
-(frames, vehicle-only frames, ms per frame) and the stage key (checkpoint sha256, dataset key,
+(frames, vehicle-only frames, ms per frame, and the SHA-256 of both results files) and the stage key (checkpoint sha256, dataset key,
 split, latency, device; and ``tracker="ab3dmot"`` for a LET-VIC checkpoint tracked by AB3DMOT,
 which runs ``letvic_small``'s weights differently - the other kinds' keys are unchanged). A model
 whose weights another model of the suite already ran there (the same key) gets a copy of that run
 instead of a second one.
+
+The three files are written together (temporaries renamed into place once all are written,
+:func:`letvic.outputs.write_together`, as ``letvic track`` writes its pair), then the key. A cached run
+is trusted only when ``run.json`` holds valid counts and both results files still have the digests it
+records (a run written before the digests were recorded is checked for its counts only); otherwise it is
+counted in ``StageLog.invalid`` and tracked again (:func:`letvic.suite.cache.read_cached`).
 """
 
 from __future__ import annotations
@@ -21,7 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.cache import (CacheEntryError, StageLog, entry_number, entry_object, file_sha256, is_fresh,
+                                key_path, mark_done, read_cached, stage_key)
 from letvic.suite.config import ModelEntry, ModelKind
 from letvic.suite.datasets import SuiteDataset
 
@@ -96,6 +103,29 @@ def _twin_folder(folder: Path, key: str) -> Path | None:
     return None
 
 
+RESULT_FILES = ("tracking.json", "detection.json")
+
+
+def parse_run_info(obj, folder: Path) -> tuple[int, int, float]:
+    """(frames, vehicle_only_frames, ms_per_frame) of a ``run.json`` in ``folder``; :class:`CacheEntryError`
+    when a count is not a non-negative integer (vehicle-only frames at most the frames), the time is not a
+    finite number >= 0, or a results file does not have the SHA-256 recorded for it."""
+    info = entry_object(obj, ("frames", "vehicle_only_frames", "ms_per_frame"))
+    frames = entry_number(info, "frames", integer=True, at_least=0)
+    vehicle_only = entry_number(info, "vehicle_only_frames", integer=True, at_least=0, at_most=frames)
+    ms = entry_number(info, "ms_per_frame", at_least=0)
+    digests = info.get("sha256")
+    if digests is not None:  # absent in runs written before digests were recorded
+        digests = entry_object(digests, RESULT_FILES)
+        for name in RESULT_FILES:
+            path = folder / name
+            if not path.is_file():
+                raise CacheEntryError(f"{name} is missing")
+            if file_sha256(path) != digests[name]:
+                raise CacheEntryError(f"{name} is not the file this run wrote (its SHA-256 differs)")
+    return int(frames), int(vehicle_only), float(ms)
+
+
 def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[], object], dataset: SuiteDataset,
                 split: str, latency_ms: int, out: Path, device: str, log: StageLog, progress: bool) -> TrackOutput:
     """Track ``dataset`` (split ``split``) at ``latency_ms`` with ``entry``'s model, unless cached.
@@ -109,26 +139,45 @@ def track_stage(entry: ModelEntry, checkpoint_sha256: str, get_model: Callable[[
                     latency_ms=int(latency_ms), device=device, **extra)
     what = f"{entry.name} on {dataset.kind.value} @ {latency_ms} ms"
     tracking, detection, run_file = folder / "tracking.json", folder / "detection.json", folder / "run.json"
-    if is_fresh(folder, "track", key) and tracking.is_file() and detection.is_file() and run_file.is_file():
-        log.cached("track", what)
-    elif (twin := _twin_folder(folder, key)) is not None:
+
+    def cached_info():
+        return read_cached(run_file, "track", log, lambda obj: parse_run_info(obj, folder))
+
+    info = None
+    if is_fresh(folder, "track", key, log) and tracking.is_file() and detection.is_file():
+        if (info := cached_info()) is not None:
+            log.cached("track", what)
+    if info is None and (twin := _twin_folder(folder, key)) is not None:
         shutil.copytree(twin, folder, dirs_exist_ok=True)  # results, run info, keys (and its evaluation)
-        log.cached("track", f"{what} (the same weights' run, {twin.parent.name})")
-    else:
+        if (info := cached_info()) is not None:
+            log.cached("track", f"{what} (the same weights' run, {twin.parent.name})")
+    if info is None:
         from letvic.data.formats import open_dataset
         from letvic.eval.results import results_from_predictions, write_results
+        from letvic.outputs import write_together
 
         start = time.perf_counter()
         ds = open_dataset(dataset.root, split=split, latency_ms=float(latency_ms))
         run = run_model(entry, get_model(), ds, progress)
         folder.mkdir(parents=True, exist_ok=True)
-        write_results(tracking, results_from_predictions(run.tracking, "tracking"))
-        write_results(detection, results_from_predictions(run.detection, "detection"))
-        run_file.write_text(json.dumps({"frames": run.frames, "vehicle_only_frames": run.vehicle_only_frames,
-                                        "ms_per_frame": run.ms_per_frame, "seconds": run.seconds}, indent=2))
+        key_path(folder, "evaluate").unlink(missing_ok=True)  # new results files: their evaluation runs again
+        digests: dict[str, str] = {}
+
+        def results_writer(name: str, results):
+            def write(tmp: Path) -> None:
+                write_results(tmp, results)
+                digests[name] = file_sha256(tmp)
+            return write
+
+        info_json = {"frames": run.frames, "vehicle_only_frames": run.vehicle_only_frames,
+                     "ms_per_frame": run.ms_per_frame, "seconds": run.seconds, "sha256": digests}
+        write_together([
+            (tracking, results_writer("tracking.json", results_from_predictions(run.tracking, "tracking"))),
+            (detection, results_writer("detection.json", results_from_predictions(run.detection, "detection"))),
+            (run_file, lambda tmp: tmp.write_text(json.dumps(info_json, indent=2), encoding="utf-8")),
+        ])
         mark_done(folder, "track", key, checkpoint=checkpoint_sha256, data=str(dataset.root), split=split,
                   latency_ms=latency_ms, device=device, **extra)
         log.ran("track", what, start)
-    info = json.loads(run_file.read_text())
-    return TrackOutput(folder, key, tracking, detection, int(info["frames"]), int(info["vehicle_only_frames"]),
-                       float(info["ms_per_frame"]))
+        info = (int(run.frames), int(run.vehicle_only_frames), float(run.ms_per_frame))
+    return TrackOutput(folder, key, tracking, detection, *info)

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from letvic.suite.cache import StageLog, is_fresh, mark_done, stage_key
+from letvic.suite.cache import (CacheEntryError, StageLog, entry_object, entry_text, is_fresh, mark_done, read_cached,
+                                stage_key)
 from letvic.suite.tracking import TrackOutput
 
 VISUAL_VERSION = 1
@@ -41,6 +42,16 @@ def _predictions_in_vehicle_frame(sample, frame):
     return FramePredictions(frame.frame_id, boxes, sample.class_name, sample.score, pose, track_id=sample.track_id)
 
 
+def _parse_index(obj) -> tuple[list[Path], Path | None]:
+    """(PNG paths, GIF path or None) of a ``visual.json``; :class:`CacheEntryError` unless ``pngs`` is a
+    list of paths and ``gif`` a path or null."""
+    listed = entry_object(obj, ("pngs", "gif"))
+    if not isinstance(listed["pngs"], list) or not all(isinstance(p, str) and p for p in listed["pngs"]):
+        raise CacheEntryError(f"'pngs': expected a list of paths, got {listed['pngs']!r}"[:200])
+    gif = entry_text(listed, "gif", optional=True)
+    return [Path(p) for p in listed["pngs"]], Path(gif) if gif else None
+
+
 def visual_stage(root: Path, split: str, latency_ms: int, models: list[VisualModel], frames: int, out: Path,
                  log: StageLog) -> tuple[list[Path], Path | None]:
     """Draw the comparison (see the module docstring); returns (PNG paths, GIF path or None)."""
@@ -50,10 +61,8 @@ def visual_stage(root: Path, split: str, latency_ms: int, models: list[VisualMod
                     latency_ms=int(latency_ms))
     if frames <= 0 or not models:
         return [], None
-    if is_fresh(folder, "visual", key) and index.is_file():
-        listed = json.loads(index.read_text(encoding="utf-8"))
-        pngs = [Path(p) for p in listed["pngs"]]
-        gif = Path(listed["gif"]) if listed["gif"] else None
+    if is_fresh(folder, "visual", key, log) and (listed := read_cached(index, "visual", log, _parse_index)) is not None:
+        pngs, gif = listed
         if all(p.is_file() for p in pngs) and (gif is None or gif.is_file()):
             log.cached("visual", f"{len(pngs)} frames")
             return pngs, gif
