@@ -27,6 +27,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("letvic.commands.record", "record a run in 3-D over time for Rerun (.rrd) or Foxglove (.mcap)"),
     "benchmark": ("letvic.commands.benchmark", "the paper's tables (latency, CEC, sparse), cost and visuals, cached"),
     "keys": ("letvic.commands.keys", "make an Ed25519 key pair for a roadside unit (signs its messages)"),
+    "roadside": ("letvic.commands.roadside", "roadside unit: replay infrastructure sweeps, send signed features "
+                 "over zenoh"),
+    "vehicle": ("letvic.commands.vehicle", "vehicle: replay vehicle sweeps, fuse received features, track, write "
+                "results"),
+    "cooperate": ("letvic.commands.cooperate", "run roadside and vehicle as two processes on this machine (demo)"),
 }
 
 

@@ -98,3 +98,9 @@ def stream_root(tmp_path_factory) -> Path:
 def short_root(tmp_path_factory) -> Path:
     """One sequence of 20 frames (2 s at 10 Hz): the fault tests' replay."""
     return write_stream_root(tmp_path_factory.mktemp("short") / "root", sequences=1)
+
+
+@pytest.fixture(scope="session")
+def long_root(tmp_path_factory) -> Path:
+    """One sequence of 80 frames (8 s at 10 Hz): long enough to kill and restart a roadside process in it."""
+    return write_stream_root(tmp_path_factory.mktemp("long") / "root", sequences=1, frames=80, points=400)

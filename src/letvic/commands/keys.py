@@ -19,10 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from letvic.outputs import output_dir
     from letvic.runtime.keys import load_trusted_key, write_key_pair
 
-    private, public = write_key_pair(output_dir(args.out, "--out"), args.name, overwrite=args.force)
+    private, public = write_key_pair(args.out, args.name, overwrite=args.force)
     print(f"wrote {private} (private, mode 0600: give it to the roadside unit only) and {public} (public: give it "
           f"to the vehicles); key id {load_trusted_key(public).key_id.hex()}")
     return 0

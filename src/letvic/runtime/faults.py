@@ -51,7 +51,8 @@ class FaultPlan:
         return bool(self.drop or self.delay_s or self.reorder or self.duplicate)
 
     def describe(self) -> str:
-        parts = [f"drop {self.drop:g}" if self.drop else "", f"delay {1000 * self.delay_s:g} ms" if self.delay_s else "",
+        parts = [f"drop {self.drop:g}" if self.drop else "",
+                 f"delay {1000 * self.delay_s:g} ms" if self.delay_s else "",
                  f"reorder {self.reorder:g}" if self.reorder else "",
                  f"duplicate {self.duplicate:g}" if self.duplicate else ""]
         return ", ".join(p for p in parts if p) or "none"

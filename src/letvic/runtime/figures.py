@@ -37,6 +37,7 @@ class VehicleReport:
         age_ms, end_to_end_ms, transport_ms, step_ms: per fused frame / per frame / per accepted message /
             per frame (see the module docstring).
         received, accepted: messages that reached the guard, and those it accepted.
+        out_of_order: accepted messages captured before one accepted earlier (reordered on the way).
         rejected: refusals by reason (forged, replayed, stale, malformed, oversized, incompatible), plus
             ``overflow`` (dropped by a full receive queue).
         bytes_received: payload bytes that arrived. seconds: wall time from the start to the last frame.
@@ -52,6 +53,7 @@ class VehicleReport:
     step_ms: list[float] = field(default_factory=list)
     received: int = 0
     accepted: int = 0
+    out_of_order: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
     bytes_received: int = 0
     seconds: float = 0.0

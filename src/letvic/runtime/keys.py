@@ -20,6 +20,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 from letvic.errors import ConfigError, DataFormatError
+from letvic.outputs import output_dir
 
 #: bytes of a key id in a message header
 KEY_ID_BYTES = 8
@@ -73,14 +74,15 @@ class TrustedKey:
 
 
 def write_key_pair(out: str | Path, name: str = "roadside", overwrite: bool = False) -> tuple[Path, Path]:
-    """Generate a key pair and write ``out/NAME.key`` (mode 0600) and ``out/NAME.pub``; returns the two paths.
+    """Generate a key pair and write ``out/NAME.key`` (mode 0600) and ``out/NAME.pub`` (``out`` created); returns the
+    two paths.
 
     Raises:
         ConfigError: ``name`` is not a plain file name, or a file exists and ``overwrite`` is False.
     """
     if not name or name in (".", "..") or "/" in name or os.sep in name or "\0" in name:
         raise ConfigError(f"--name {name!r}: expected a plain file name (no folder)")
-    out = Path(out)
+    out = output_dir(out, "--out")
     private, public = out / f"{name}{PRIVATE_SUFFIX}", out / f"{name}{PUBLIC_SUFFIX}"
     for path in (private, public):
         if (path.exists() or path.is_symlink()) and not overwrite:

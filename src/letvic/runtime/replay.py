@@ -114,3 +114,18 @@ class ReplayClock:
             if left <= 0:
                 return True
             time.sleep(min(left, 0.05))
+
+
+def open_replay(root: str, split: str) -> tuple[CooperativeDataset, ReplaySchedule]:
+    """The root opened at latency 0 with ``split`` ("all": every sequence) and its schedule.
+
+    Raises:
+        ConfigError: the split has no frames. DataFormatError: see the readers.
+    """
+    from letvic.data.formats import open_dataset
+    from letvic.errors import ConfigError
+
+    dataset = open_dataset(root, split=None if split == "all" else split, latency_frames=0)
+    if len(dataset) == 0:
+        raise ConfigError(f"--data {root}: split {split!r} has no frames; nothing to replay")
+    return dataset, ReplaySchedule.of(dataset)

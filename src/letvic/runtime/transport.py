@@ -89,7 +89,8 @@ def open_session(endpoints: Endpoints):
     try:
         return zenoh.open(config)
     except Exception as exc:  # zenoh.ZError
-        where = ", ".join([*(f"--listen {e}" for e in endpoints.listen), *(f"--connect {e}" for e in endpoints.connect)])
+        where = ", ".join([*(f"--listen {e}" for e in endpoints.listen),
+                           *(f"--connect {e}" for e in endpoints.connect)])
         raise ConfigError(f"{where or 'zenoh session'}: cannot open ({_first_line(exc)})") from None
 
 

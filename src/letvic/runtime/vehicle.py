@@ -30,9 +30,10 @@ from letvic.runtime.replay import ReplayClock, ReplaySchedule, ScheduledSweep
 from letvic.runtime.tracker import VehicleTracker
 from letvic.runtime.transport import Inbox
 
-#: a message captured up to this much after the vehicle sweep (s) may be fused (the readers' tolerance of
-#: reversed pair timestamps, ``letvic.data.spd_reader.NEGATIVE_LATENCY_WARN_S``)
-FUTURE_TOLERANCE_S = 0.1
+#: a message captured up to this much after the vehicle sweep (s) may be fused: timestamp rounding only. A later
+#: infrastructure sweep cannot have reached a car at its own capture time, so a vehicle that runs behind its
+#: sweeps does not fuse one (with a negative offset, outside what the model was trained on)
+FUTURE_TOLERANCE_S = 0.001
 #: default bound on a fused message's age (s)
 DEFAULT_MAX_AGE_S = 1.0
 #: accepted messages kept for selection
@@ -64,6 +65,7 @@ class VehicleLoop:
         self.tracking: list[FramePredictions] = []
         self.detection: list[FramePredictions] = []
         self.buffer: list[Message] = []
+        self._newest_capture = -float("inf")
 
     def _drain(self) -> None:
         for _ in range(self.inbox.take_oversized()):
@@ -72,6 +74,8 @@ class VehicleLoop:
             message = self.guard.admit(data, received_ns)
             if message is not None:
                 self.report.transport_ms.append((received_ns - message.header.sent_ns) / 1e6)
+                self.report.out_of_order += message.header.capture_time_s < self._newest_capture
+                self._newest_capture = max(self._newest_capture, message.header.capture_time_s)
                 self.buffer.append(message)
         self.buffer.sort(key=lambda m: m.header.capture_time_s)
         del self.buffer[:-BUFFER]
