@@ -681,6 +681,24 @@ def test_train_set_pointpillars_value_out_of_range_is_refused(tmp_path, capsys, 
     assert not (tmp_path / "r" / "last.safetensors").exists()
 
 
+@pytest.mark.parametrize("section, key, value", [("loss", "box_weight", -1.0), ("score_threshold", None, 3.0),
+                                                ("vehicle_pillars", "pillar_size", [0.0, 0.8])])
+def test_pointpillars_checkpoint_with_an_out_of_range_configuration_is_refused(tmp_path, capsys, section, key, value):
+    from letvic.engine.checkpoint import load_weights, save_weights
+
+    src = Path(__file__).resolve().parents[1] / "src/letvic/assets/models/pointpillars_small_vehicle.safetensors"
+    tensors, meta = load_weights(src)
+    if key is None:
+        meta["pointpillars"][section] = value
+    else:
+        meta["pointpillars"][section][key] = value
+    save_weights(tmp_path / "pp.safetensors", tensors, meta)
+    named = f"pointpillars.{section}" + (f".{key}" if key else "")
+    _fails(capsys, ["baseline", "--detector", tmp_path / "pp.safetensors", "--data", FIXTURE, "--out", tmp_path / "o.json",
+                    "--no-progress"], "pp.safetensors", "metadata.letvic.pointpillars", named)
+    assert not (tmp_path / "o.json").exists()
+
+
 def test_model_sizes_that_may_be_zero_are_accepted():
     from dataclasses import replace
 
