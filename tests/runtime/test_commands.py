@@ -17,7 +17,7 @@ from .loopback import free_port
 def test_the_two_commands_track_every_frame_and_write_results(tiny_checkpoint, short_root, tmp_path, capsys):
     private, public = write_key_pair(tmp_path / "keys")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    start = str(time.time() + 4.0)  # both load the model and open their sessions before this
+    start = str(time.time() + 3.0)  # both load the model and open their sessions before this
     common = ["--checkpoint", str(tiny_checkpoint), "--data", str(short_root), "--start-at", start, "--threads", "1"]
     codes = {}
     vehicle = threading.Thread(target=lambda: codes.update(vehicle=main(
@@ -47,6 +47,7 @@ def test_the_two_commands_track_every_frame_and_write_results(tiny_checkpoint, s
     (["vehicle", "--trust", "{public}", "--out", "{tmp}/o", "--start-at", "soon"], "--start-at"),
     (["vehicle", "--trust", "{public}", "--out", "{tmp}/o", "--split", "test"], "no frames"),
     (["vehicle", "--trust", "{public}", "--out", "{tmp}/o", "--zenoh-config", "{tmp}/nope.json5"], "--zenoh-config"),
+    (["vehicle", "--trust", "{public}", "--out", "{tmp}/o", "--record", "{tmp}/run.txt"], "--record"),
     (["roadside", "--key", "{public}"], "private key"),
     (["roadside", "--key", "{tmp}/nope.key"], "nope.key"),
 ])
@@ -71,3 +72,29 @@ def test_a_let_v_checkpoint_has_no_roadside_half(tmp_path, short_root, capsys):
     rc = main(["roadside", "--checkpoint", str(tmp_path / "letv.safetensors"), "--data", str(short_root),
                "--key", str(private)])
     assert rc == 1 and "LET-V" in capsys.readouterr().err
+
+
+def test_record_writes_the_vehicle_frames_with_their_message_ages(short_root, tmp_path):
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from letvic.commands.vehicle import record_loop
+    from letvic.eval.results import FramePredictions
+    from letvic.geometry.boxes import Boxes3D
+    from letvic.runtime.replay import open_replay
+
+    dataset, schedule = open_replay(str(short_root), "val")
+    tracking = [FramePredictions(s.frame_id, Boxes3D.empty("vehicle_lidar"), [], np.zeros(0), np.eye(4), [])
+                for s in schedule.vehicle]
+    ages = [None if i % 4 == 0 else 0.03 for i in range(len(tracking))]
+    loop = SimpleNamespace(schedule=schedule, dataset=dataset, tracking=tracking, ages_s=ages)
+    path = record_loop(loop, tmp_path / "run.mcap")
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        frames = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/letvic/frame"])]
+    assert [f["frame_id"] for f in frames] == [s.frame_id for s in schedule.vehicle]
+    assert [f["message_age_s"] for f in frames] == ages
+    assert [f["vehicle_only"] for f in frames] == [a is None for a in ages]
+    assert all(f["gt_boxes"] == 2 for f in frames)

@@ -40,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="size bound of a message (default %(default)d)")
     p.add_argument("--status-every", type=number(int, at_least=1), default=10, metavar="N",
                    help="print the status line every N frames when not on a terminal (default 10)")
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="after the run, record it in 3-D over time: FILE.rrd (Rerun) or FILE.mcap (Foxglove), "
+                        "with each frame's message age; needs pip install -e \".[viz3d]\" (docs/visualisation.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
-    from letvic.commands.track import check_outputs, write_result_pair
+    from letvic.commands.track import check_outputs, check_record, write_result_pair
     from letvic.engine.distributed import pick_device
     from letvic.engine.trainer import load_model
     from letvic.eval.results import results_from_predictions
@@ -65,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     check_start_at(args.start_at)
     out = output_dir(args.out, "--out")
     tracking_path = check_outputs(out / TRACKING_FILE, inputs=[args.checkpoint, *args.trust])
+    record = check_record(args.record, [args.checkpoint, *args.trust, tracking_path])
     set_threads(args.threads)
     trusted = [load_trusted_key(path) for path in args.trust]
     model = load_model(args.checkpoint, pick_device(args.device))
@@ -102,7 +106,22 @@ def run(args: argparse.Namespace) -> int:
         json.dumps(_no_nan(figures), indent=1, allow_nan=False) + "\n"))])
     print(f"vehicle: {report.status_line()}")
     print(f"vehicle: wrote {tracking}, {detection} and {figures_path}", flush=True)
+    if record is not None:
+        print(f"vehicle: wrote {record_loop(loop, record)}", flush=True)
     return 0
+
+
+def record_loop(loop, path):
+    """Record a finished vehicle loop's frames (vehicle sweeps, GT, tracks, message ages) to ``path``."""
+    from letvic.data.structures import CooperativeFrame
+    from letvic.viz.record.recorder import Recorder
+
+    with Recorder(path) as recorder:
+        for sweep, tracking, age in zip(loop.schedule.vehicle, loop.tracking, loop.ages_s):
+            frame = CooperativeFrame(loop.dataset.vehicle_frame(sweep.frame_id), None, None, 0.0,
+                                     loop.dataset.ground_truth(sweep.index))
+            recorder.add_frame(frame, tracking, message_age_s=age, vehicle_only=age is None)
+    return path
 
 
 def _no_nan(value):

@@ -37,6 +37,7 @@ class ScheduledSweep:
         at_s: when it is due, seconds after the start at speed 1.
         system_error_offset: vehicle sweeps: the dataset's (dx, dy) correction of the infrastructure pose
             for this frame (0, 0 for infrastructure sweeps).
+        index: the dataset position of the cooperative entry it comes from.
     """
 
     role: AgentRole
@@ -46,6 +47,7 @@ class ScheduledSweep:
     timestamp: float
     at_s: float
     system_error_offset: tuple[float, float] = (0.0, 0.0)
+    index: int = -1
 
 
 @dataclass(frozen=True)
@@ -75,14 +77,15 @@ class ReplaySchedule:
             times = [f.vehicle.timestamp for f in frames] + [f.infrastructure.timestamp for f in frames
                                                                if f.infrastructure is not None]
             base = min(times)
-            for f in frames:
+            for index, f in zip(indices, frames):
                 vehicle.append(ScheduledSweep(AgentRole.VEHICLE, f.vehicle.frame_id, seq_id, seq_id,
                                               f.vehicle.timestamp, start + f.vehicle.timestamp - base,
-                                              tuple(float(v) for v in f.system_error_offset)))
+                                              tuple(float(v) for v in f.system_error_offset), index))
                 inf = f.infrastructure
                 if inf is not None and inf.frame_id not in infra:
                     infra[inf.frame_id] = ScheduledSweep(AgentRole.INFRASTRUCTURE, inf.frame_id, inf.sequence_id,
-                                                         seq_id, inf.timestamp, start + inf.timestamp - base)
+                                                         seq_id, inf.timestamp, start + inf.timestamp - base,
+                                                         index=index)
             paired[seq_id] = frozenset(f.infrastructure.sequence_id for f in frames if f.infrastructure is not None)
             start += max(times) - base + SEGMENT_GAP_S
         return cls(tuple(vehicle), tuple(sorted(infra.values(), key=lambda s: (s.at_s, s.frame_id))), paired,

@@ -42,7 +42,8 @@ BUFFER = 16
 
 class VehicleLoop:
     """The loop of the module docstring; :meth:`run` returns the report, :attr:`tracking` / :attr:`detection`
-    hold the results entries of every frame.
+    hold the results entries of every frame and :attr:`ages_s` the age of the message each fused (None:
+    vehicle-only).
 
     Args:
         tracker: the vehicle half.
@@ -64,6 +65,7 @@ class VehicleLoop:
         self.report = VehicleReport(expected_frames=len(schedule.vehicle))
         self.tracking: list[FramePredictions] = []
         self.detection: list[FramePredictions] = []
+        self.ages_s: list[float | None] = []
         self.buffer: list[Message] = []
         self._newest_capture = -float("inf")
 
@@ -114,9 +116,11 @@ class VehicleLoop:
             r.end_to_end_ms.append(1000.0 * (time.time() - self.clock.wall(sweep.at_s)))
             if frame.fused:
                 r.fused_frames += 1
-                r.age_ms.append(1000.0 * (sweep.timestamp - message.header.capture_time_s))
+                self.ages_s.append(sweep.timestamp - message.header.capture_time_s)
+                r.age_ms.append(1000.0 * self.ages_s[-1])
             else:
                 r.vehicle_only_frames += 1
+                self.ages_s.append(None)
             r.seconds = time.time() - t_start
             if self.on_frame is not None:
                 self.on_frame(r)
