@@ -463,7 +463,7 @@ def test_simulate_onto_the_current_folder_is_refused(tmp_path, capsys, monkeypat
 
 def test_a_failed_simulate_leaves_no_folder(tmp_path, capsys):
     # a config the simulator refuses once it starts: too many frames for SPD's 6-digit ids
-    _fails(capsys, ["simulate", tmp_path / "sim", "--sequences", "5000", "--seconds", "1000", "--no-progress"],
+    _fails(capsys, ["simulate", tmp_path / "sim", "--sequences", "5000", "--seconds", "500", "--no-progress"],
            "6-digit")
     assert list(tmp_path.iterdir()) == []
 
