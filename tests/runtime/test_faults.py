@@ -41,6 +41,14 @@ def test_a_clean_link_fuses_every_frame_of_two_sequences(stream_root):
     assert 25 <= sorted(run.vehicle.age_ms)[len(run.vehicle.age_ms) // 2] <= 140
 
 
+def test_a_vehicle_behind_its_sweeps_tracks_every_frame_and_still_fuses_their_messages(stream_root):
+    run = run_pair(reporting_tiny_model, stream_root, speed=5.0)  # sweeps every 20 ms: faster than its steps
+    assert_every_frame(run, 40)
+    r = run.vehicle
+    assert sorted(r.end_to_end_ms)[-1] > 300  # it fell behind
+    assert r.fused_frames >= 36 and max(r.age_ms) < 140  # each frame fused its own message (30 ms), or the one before
+
+
 def test_ten_percent_loss(short_root):
     plan = FaultPlan(drop=0.1, seed=3)
     run = run_pair(reporting_tiny_model, short_root, plan)

@@ -5,7 +5,9 @@ For each vehicle sweep of the :class:`~letvic.runtime.replay.ReplaySchedule` (it
 1. wait until the sweep is due (a vehicle slower than the sweeps processes each as soon as it can: no frame
    is skipped);
 2. drain the :class:`~letvic.runtime.transport.Inbox` through the :class:`~letvic.runtime.guard.MessageGuard`
-   (every refusal counted by reason) into a small buffer of accepted messages;
+   (every refusal counted by reason) into a buffer of accepted messages (those no later frame can use are
+   forgotten: older than the age bound at a frame of their sequence; at most :data:`BUFFER`, so that a
+   vehicle running seconds behind its sweeps still finds the messages of the frames it is at);
 3. pick the newest accepted message of an infrastructure sequence paired with this frame's sequence whose
    capture time is at most :data:`FUTURE_TOLERANCE_S` after the sweep's and whose age (sweep capture
    time minus message capture time) is at most ``max_age_s``; the same message serves later frames while
@@ -36,8 +38,8 @@ from letvic.runtime.transport import Inbox
 FUTURE_TOLERANCE_S = 0.001
 #: default bound on a fused message's age (s)
 DEFAULT_MAX_AGE_S = 1.0
-#: accepted messages kept for selection
-BUFFER = 16
+#: accepted messages kept for selection at most (letvic_small: 0.7 MB each); fewer when they age out
+BUFFER = 128
 
 
 class VehicleLoop:
@@ -81,6 +83,13 @@ class VehicleLoop:
                 self.buffer.append(message)
         self.buffer.sort(key=lambda m: m.header.capture_time_s)
         del self.buffer[:-BUFFER]
+
+    def _prune(self, sweep: ScheduledSweep) -> None:
+        """Forget the messages no later frame can use: those of this frame's paired sequences older than the
+        age bound (frames of a sequence come in time order). Messages of other sequences wait for theirs."""
+        paired = self.schedule.paired.get(sweep.sequence_id, frozenset())
+        self.buffer = [m for m in self.buffer if not (m.header.sequence_id in paired
+                                                      and sweep.timestamp - m.header.capture_time_s > self.max_age_s)]
         r = self.report
         r.received, r.accepted, r.bytes_received = self.guard.received, self.guard.accepted, self.inbox.bytes
         r.rejected = {k.value: v for k, v in self.guard.rejected.items()} | {"overflow": self.inbox.overflowed}
@@ -122,6 +131,7 @@ class VehicleLoop:
                 r.vehicle_only_frames += 1
                 self.ages_s.append(None)
             r.seconds = time.time() - t_start
+            self._prune(sweep)
             if self.on_frame is not None:
                 self.on_frame(r)
             upcoming = self.dataset.vehicle_frame(sweeps[i + 1].frame_id) if i + 1 < len(sweeps) else None
