@@ -101,7 +101,7 @@ def test_forged_replayed_stale_truncated_malformed_and_oversized_messages(short_
         old = encode(features, key, 10**17 - 5, model_id(model), sent_ns=time.time_ns() - 10**10)
         mallory = encode(features, SigningKey.generate(), 10**17 + 1, model_id(model))
         tampered = bytearray(genuine)
-        tampered[300] ^= 0xFF
+        tampered[-100] ^= 0xFF  # a payload byte
         kinds = {"forged": [mallory, bytes(tampered)], "replayed": [genuine] * 3, "stale": [old],
                  "malformed": [genuine[:-100], genuine[:40], genuine[:-1]], "oversized": [genuine + bytes(10**6)]}
         context["clock"].wait(0.4)

@@ -78,13 +78,13 @@ def _resigned(data: bytes, offset: int, value: bytes, key: SigningKey) -> bytes:
     (48, struct.pack("<d", 2.0), "rigid"),
     (48 + 12 * 8, struct.pack("<d", 0.5), "rigid"),
     (176, b"\x01", "sequence id"),
-    (192, b"\n", "frame id"),
-    (208, struct.pack("<H", 0), "channels"),
-    (208, struct.pack("<H", 5), "payload length"),
-    (210, struct.pack("<H", 1), "reserved"),
-    (212, struct.pack("<I", 1), "payload length"),
-    (216, struct.pack("<H", 0), "level shapes"),
-    (216, struct.pack("<H", 9), "payload length"),
+    (240, b"\n", "frame id"),
+    (304, struct.pack("<H", 0), "channels"),
+    (304, struct.pack("<H", 5), "payload length"),
+    (306, struct.pack("<H", 1), "reserved"),
+    (308, struct.pack("<I", 1), "payload length"),
+    (312, struct.pack("<H", 0), "level shapes"),
+    (312, struct.pack("<H", 9), "payload length"),
 ])
 def test_every_field_is_checked(offset, value, match):
     key = SigningKey.generate()
@@ -105,9 +105,16 @@ def test_truncated_extended_and_oversized_messages_are_refused():
     assert info.value.reason is Rejection.OVERSIZED
 
 
+def test_v2x_sim_tokens_fit_in_the_id_fields():
+    f = features()
+    f.sequence_id, f.frame_id = "scene_1", "8ccd023bdd102c56c1d6db0d55f42a08"
+    h = parse(encode(f, SigningKey.generate(), 1, MODEL), 1 << 20).header
+    assert (h.sequence_id, h.frame_id) == ("scene_1", "8ccd023bdd102c56c1d6db0d55f42a08")
+
+
 def test_ids_that_do_not_fit_are_refused_when_encoding():
     f = features()
-    f.sequence_id = "x" * 17
+    f.sequence_id = "x" * 65
     with pytest.raises(ValueError, match="sequence id"):
         encode(f, SigningKey.generate(), 1, MODEL)
 

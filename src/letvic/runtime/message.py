@@ -5,7 +5,7 @@ Layout (little-endian), version 1::
     header   magic "LVIC" (4 B) | version u16 | dtype u8 (1 float16, 2 float32) | levels L u8
              | key id (8 B) | model id (8 B) | sequence number u64 | sent time i64 (ns, sender's wall clock)
              | capture time f64 (s, the sensors' clock) | T_world_from_inf 16 x f64 (row-major)
-             | sequence id (16 B, ASCII, NUL-padded) | frame id (16 B, same) | channels C u16
+             | sequence id (64 B, ASCII, NUL-padded) | frame id (64 B, same) | channels C u16
              | reserved u16 (0) | payload bytes u32
              | L x (rows u16, cols u16)
     payload  the L feature maps (C, rows, cols) of ``dtype``, C-ordered, one after the other
@@ -34,8 +34,8 @@ from letvic.runtime.split import RoadsideFeatures
 
 MAGIC = b"LVIC"
 VERSION = 1
-#: bytes of each id field (sequence id, frame id)
-ID_BYTES = 16
+#: bytes of each id field (sequence id, frame id): SPD's are 4 and 6 digits, V2X-Sim's 32-character tokens
+ID_BYTES = 64
 #: model-id bytes: a digest of the roadside half's weights (:func:`model_id`)
 MODEL_ID_BYTES = 8
 #: bounds the parser enforces before looking at the payload

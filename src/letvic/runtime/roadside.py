@@ -15,11 +15,13 @@ import time
 from collections.abc import Callable
 
 from letvic.data.formats import CooperativeDataset
+from letvic.data.structures import AgentFrame
+from letvic.errors import ConfigError
 from letvic.models.letvic import LETVIC
 from letvic.runtime.figures import RoadsideReport
 from letvic.runtime.keys import SigningKey
-from letvic.runtime.message import FeatureDtype, SequenceCounter, encode, model_id
-from letvic.runtime.replay import ReplayClock, ReplaySchedule
+from letvic.runtime.message import ID_BYTES, FeatureDtype, SequenceCounter, encode, model_id
+from letvic.runtime.replay import ReplayClock, ReplaySchedule, ScheduledSweep
 from letvic.runtime.split import roadside_features
 
 #: default lag bound (s of wall clock) beyond which a sweep is skipped
@@ -43,35 +45,44 @@ def run_roadside(model: LETVIC, dataset: CooperativeDataset, schedule: ReplaySch
         max_lag_s: sweeps more overdue than this are skipped.
         stop: set it to end the loop early.
         on_sent: called after each sent message (status printing).
+
+    Raises:
+        ConfigError: a sweep's ids do not fit in a message.
     """
+    too_long = next((s for s in schedule.infrastructure if max(len(s.frame_id), len(s.sequence_id)) > ID_BYTES), None)
+    if too_long is not None:
+        raise ConfigError(f"infrastructure frame {too_long.frame_id!r} of sequence {too_long.sequence_id!r}: a "
+                          f"message carries ids of at most {ID_BYTES} characters")
     model.eval()
     report = RoadsideReport(sweeps=len(schedule.infrastructure))
     counter, model_digest = SequenceCounter(), model_id(model)
     t_start = time.time()
     sweeps = list(schedule.infrastructure)
-    upcoming = None
+    preloaded: dict[int, AgentFrame | None] = {}
+
+    def overdue(sweep: ScheduledSweep) -> bool:
+        return time.time() - clock.wall(sweep.at_s) > max_lag_s
+
     for i, sweep in enumerate(sweeps):
         if stop is not None and stop.is_set():
             break
-        if clock.wall(sweep.at_s) + max_lag_s < time.time():
+        if overdue(sweep):
             report.late_skipped += 1
             continue
-        frame = upcoming if upcoming is not None and upcoming[0] == i else (i, dataset.infrastructure_frame(
-            sweep.frame_id))
-        upcoming = None
+        frame = preloaded.pop(i) if i in preloaded else dataset.infrastructure_frame(sweep.frame_id)
         if not clock.wait(sweep.at_s, stop):
             break
-        if time.time() - clock.wall(sweep.at_s) > max_lag_s:
+        if overdue(sweep):
             report.late_skipped += 1
             continue
-        if frame[1] is None:
+        if frame is None:
             report.missing += 1
             continue
         t0 = time.perf_counter()
-        features = roadside_features(model, frame[1])
+        features = roadside_features(model, frame)
         try:
             data = encode(features, key, counter.next(), model_digest, dtype)
-        except ValueError:
+        except ValueError:  # a NaN in the maps
             report.unsendable += 1
             continue
         report.compute_ms.append(1000.0 * (time.perf_counter() - t0))
@@ -80,7 +91,7 @@ def run_roadside(model: LETVIC, dataset: CooperativeDataset, schedule: ReplaySch
         report.bytes_sent += len(data)
         if on_sent is not None:
             on_sent(report)
-        if i + 1 < len(sweeps):  # read the next sweep while waiting for it
-            upcoming = (i + 1, dataset.infrastructure_frame(sweeps[i + 1].frame_id))
+        if i + 1 < len(sweeps):  # read the next sweep while waiting for it (a sensor delivers it at capture)
+            preloaded[i + 1] = dataset.infrastructure_frame(sweeps[i + 1].frame_id)
     report.seconds = time.time() - t_start
     return report
