@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
     p.add_argument("--refresh-class", help="refresh_class values: 0 (off), 1 (on)")
     p.add_argument("--velocity-gain", help="velocity_gain values in [0, 1] (0: the head's velocity)")
+    p.add_argument("--coasting-report", help="coasting_report_score values (0: off)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -52,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
                               "refresh_radius": _values(args.refresh), "refresh_min_m": _values(args.refresh_min),
                               "refresh_score": _values(args.refresh_score),
                               "refresh_class": _values(args.refresh_class),
-                              "velocity_gain": _values(args.velocity_gain)}.items()
+                              "velocity_gain": _values(args.velocity_gain),
+                              "coasting_report_score": _values(args.coasting_report)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

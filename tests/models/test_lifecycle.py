@@ -230,3 +230,25 @@ def test_velocity_gain_outside_zero_one_is_refused():
     check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.0)))
     with pytest.raises(ConfigError, match=r"model\.tracking\.velocity_gain.*\[0, 1\]"):
         check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.5)))
+
+
+def test_coasting_report_score_hides_unconfirmed_tracks_only():
+    # track 7 is refreshed by the detection at 0.5; track 8 (x=20) is carried by its query alone
+    c = _cands([0.5, 0.5, 0.9], [True, True, False], [7, 8, -1], [0, 0, 0])
+    c.boxes = _car_boxes([0.0, 20.0, 0.5])
+    base = dict(refresh_radius=0.5, report_score=0.25)
+    assert Lifecycle(TrackingConfig(**base)).assign(c).report.tolist() == [True, True, False]
+    a = Lifecycle(TrackingConfig(**base, coasting_report_score=0.6)).assign(c)
+    assert a.report.tolist() == [True, False, False] and a.keep.tolist() == [True, True, False]  # 8 lives on
+    c.scores[1] = 0.7  # a confident coasting track is still reported
+    assert Lifecycle(TrackingConfig(**base, coasting_report_score=0.6)).assign(c).report.tolist() == [True, True, False]
+
+
+def test_a_gain_outside_zero_one_is_refused_at_inference():
+    import pytest
+
+    from letvic.engine.inference import check_tracking_range
+    from letvic.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"--set tracking.velocity_gain: expected a value in \[0, 1\]"):
+        check_tracking_range("--set tracking.velocity_gain", "velocity_gain", 1.5)

@@ -202,6 +202,9 @@ class TrackingConfig:
     frame's box centre minus last frame's (moved by the ego motion), over the time between them - by this
     fraction each frame (an alpha filter; 0: off, the velocity head's output, as released). The estimate
     is what the track reports and what advances its reference into the next frame.
+
+    ``coasting_report_score``: at inference a live track that no detect query refreshed this frame is
+    reported only when its own score is >= this (0: off, ``report_score`` alone decides, as released).
     """
 
     birth_score: float = 0.4
@@ -217,6 +220,7 @@ class TrackingConfig:
     refresh_score: bool = False
     refresh_class: bool = False
     velocity_gain: float = 0.0
+    coasting_report_score: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,12 @@ not) minus the previous frame's box centre moved by the ego motion, over ``dt``,
 ``MAX_MEASURED_SPEED``. A newborn track keeps the head's velocity. Why: the velocity head learns little on
 short CPU schedules (docs/training.md), and the velocity is what advances a track's reference into the
 next frame as well as what the results file reports (AVE).
+
+With ``TrackingConfig.coasting_report_score`` c > 0 (not in the release; meant with the refresh) a live
+track that no detect query refreshed this frame - a coasting track, carried by its query alone - is
+reported only when its own score is >= c (it stays alive by the miss rule as before): tracking-by-detection
+reports only tracks matched to a detection in the frame, and a coasting track's drifting box is both a
+false positive and a miss of its object.
 """
 
 from __future__ import annotations
@@ -62,6 +68,7 @@ class Lifecycle:
         born = ~is_track & (scores >= cfg.birth_score)
         alive_track = is_track & (_missed(scores, is_track, misses, cfg.miss_score) < cfg.max_misses)
         box_from = None
+        refreshed = torch.zeros_like(is_track)
         boxes, labels = candidates.boxes, candidates.labels
         if cfg.refresh_radius > 0:
             # with refresh_score a refreshed track cannot miss, so every track may take a detection
@@ -94,6 +101,9 @@ class Lifecycle:
         misses[~is_track] = 0
         keep = alive_track | born
         report = keep & (scores >= cfg.report_score)
+        if cfg.coasting_report_score > 0:  # a track no detection confirmed this frame needs more to be reported
+            coasting = is_track & ~refreshed
+            report &= ~coasting | (candidates.scores >= cfg.coasting_report_score)
         ids[is_track & ~alive_track] = -1
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
                                   next_id=candidates.next_id + n_born, box_from=box_from,
