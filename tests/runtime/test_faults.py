@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from letvic.runtime.faults import FaultPlan
+from letvic.runtime.faults import FaultPlan, FaultyLink
 from letvic.runtime.guard import GuardConfig
 from letvic.runtime.keys import SigningKey
 from letvic.runtime.message import encode, model_id
@@ -30,6 +30,35 @@ def assert_every_frame(run, frames=FRAMES):
 
 def rejected(run):
     return {k: v for k, v in run.vehicle.rejected.items() if v}
+
+
+def test_the_faulty_link_alone():
+    got = []
+    link = FaultyLink(got.append, FaultPlan(drop=0.3, seed=7))
+    for i in range(100):
+        link.send(bytes([i]))
+    assert link.counts.dropped + len(got) == 100 and 15 <= link.counts.dropped <= 45
+    assert got == sorted(got)  # no delay: in order, at once
+    again = []
+    twin = FaultyLink(again.append, FaultPlan(drop=0.3, seed=7))
+    for i in range(100):
+        twin.send(bytes([i]))
+    assert again == got  # seeded
+
+    late = []
+    link = FaultyLink(lambda d: late.append((time.monotonic(), d)), FaultPlan(delay_s=0.1, reorder=0.5,
+                                                                              reorder_delay_s=0.05, duplicate=0.5))
+    t0 = time.monotonic()
+    for i in range(20):
+        link.send(bytes([i]))
+    link.close(flush_s=2.0)
+    c = link.counts
+    assert len(late) == c.delivered == 20 + c.duplicated and c.reordered >= 3 and c.duplicated >= 3
+    assert min(t for t, _ in late) - t0 >= 0.095
+    order = [d[0] for _, d in late]
+    assert order != sorted(order)  # overtaken
+    with pytest.raises(ValueError, match="probability"):
+        FaultPlan(drop=1.5)
 
 
 def test_a_clean_link_fuses_every_frame_of_two_sequences(stream_root):
