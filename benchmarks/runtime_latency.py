@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(summary))
         return 0
 
+    def num(value, scale: float = 1.0) -> str:
+        return "-" if value is None else f"{value * scale:.2f}"
+
     def q(block: dict) -> str:
         return " / ".join("-" if block[k] is None else f"{block[k]:.0f}" for k in ("p50", "p95", "p99"))
 
@@ -107,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         refused = sum(run["rejected"].values())
         print(f"| {run['speed']:g} | {run['frames']} ({run['fused_frames']} / {run['vehicle_only_frames']}) | "
               f"{q(run['end_to_end_ms'])} | {q(run['age_ms'])} | {q(run['transport_ms'])} | "
-              f"{run['step_ms']['p50']:.0f} | {run['messages_per_s']:.2f} | {run['bytes_per_s'] / 1e6:.2f} | "
+              f"{run['step_ms']['p50']:.0f} | {num(run['messages_per_s'])} | {num(run['bytes_per_s'], 1e-6)} | "
               f"{refused} | {run['amota_runtime']:.3f} | {run['amota_offline']:.3f} "
               f"(k={run['offline_latency_frames']}, {run['offline_latency_ms']:.0f} ms) |")
     return 0

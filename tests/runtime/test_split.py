@@ -11,7 +11,10 @@ import torch
 from letvic.data.formats import open_dataset
 from letvic.engine.inference import track_dataset
 from letvic.engine.trainer import load_model
-from letvic.runtime.split import roadside_features, vehicle_inputs
+from letvic.runtime.guard import MessageGuard
+from letvic.runtime.keys import SigningKey
+from letvic.runtime.message import FeatureDtype, SequenceCounter, encode, model_id
+from letvic.runtime.split import roadside_features, roadside_shapes, vehicle_inputs
 from letvic.runtime.tracker import VehicleTracker
 
 from .conftest import FIXTURE
@@ -20,15 +23,21 @@ SHIPPED = Path(__file__).resolve().parents[2] / "src" / "letvic" / "assets" / "m
 
 
 def split_run(model, dataset, dtype):
-    """Both halves in one process, the roadside features cast to ``dtype`` (what a message carries)."""
+    """Both halves in one process, the roadside features through a signed message of ``dtype`` (encoded, parsed,
+    verified and decoded as the vehicle does)."""
+    key = SigningKey.generate()
+    guard = MessageGuard([key.trusted()], model_id(model), roadside_shapes(model))
+    counter = SequenceCounter()
     tracker = VehicleTracker(model)
     frames = []
     for frame in dataset:
         received = None
         if frame.infrastructure is not None:
-            features = roadside_features(model, frame.infrastructure)
-            received = replace(features, levels=[lv.to(dtype) for lv in features.levels])
+            data = encode(roadside_features(model, frame.infrastructure), key, counter.next(), model_id(model),
+                          FeatureDtype.FLOAT16 if dtype is torch.float16 else FeatureDtype.FLOAT32)
+            received = guard.admit(data).features()
         frames.append(tracker.step(frame.vehicle, received, frame.system_error_offset))
+    assert guard.accepted == sum(f.infrastructure is not None for f in dataset)
     return frames
 
 

@@ -89,6 +89,8 @@ def format_figures(figures: dict) -> str:
         return " / ".join("-" if block.get(q) is None else f"{block[q]:.0f}" for q in ("p50", "p95", "p99"))
 
     rejected = ", ".join(f"{k} {v}" for k, v in figures["rejected"].items() if v) or "none"
+    rate = "-" if figures["messages_per_s"] is None else f"{figures['messages_per_s']:.1f}"
+    mb = "-" if figures["bytes_per_s"] is None else f"{figures['bytes_per_s'] / 1e6:.2f}"
     return "\n".join([
         f"frames tracked         {figures['frames']} of {figures['expected_frames']} (fused {figures['fused_frames']}, "
         f"vehicle-only {figures['vehicle_only_frames']})",
@@ -96,6 +98,6 @@ def format_figures(figures: dict) -> str:
         f"end-to-end   p50/95/99 {ms(figures['end_to_end_ms'])} ms (vehicle sweep due -> its tracks)",
         f"transport    p50/95/99 {ms(figures['transport_ms'])} ms (roadside signed -> vehicle received)",
         f"vehicle step p50/95/99 {ms(figures['step_ms'])} ms",
-        f"messages     {figures['accepted']} accepted of {figures['received']} received, "
-        f"{figures['messages_per_s']:.1f} msg/s, {figures['bytes_per_s'] / 1e6:.2f} MB/s; refused: {rejected}",
+        f"messages     {figures['accepted']} accepted of {figures['received']} received, {rate} msg/s, {mb} MB/s; "
+        f"refused: {rejected}",
     ])

@@ -41,6 +41,8 @@ class VehicleReport:
         rejected: refusals by reason (forged, replayed, stale, malformed, oversized, incompatible), plus
             ``overflow`` (dropped by a full receive queue).
         bytes_received: payload bytes that arrived. seconds: wall time from the start to the last frame.
+        receive_seconds: from the first to the last arrival of an accepted message (the rates are per second
+            of it: a vehicle running behind its sweeps does not dilute them).
     """
 
     frames: int = 0
@@ -57,6 +59,7 @@ class VehicleReport:
     rejected: dict[str, int] = field(default_factory=dict)
     bytes_received: int = 0
     seconds: float = 0.0
+    receive_seconds: float = 0.0
 
     def summary(self) -> dict:
         """The figures (percentiles, rates) without the per-frame lists."""
@@ -65,9 +68,10 @@ class VehicleReport:
             values = getattr(self, name)
             out[name] = {f"p{q}": percentile(values, q) for q in (50, 95, 99)} | {"mean": (
                 float(np.mean(values)) if values else math.nan)}
-        seconds = max(self.seconds, 1e-9)
-        out["messages_per_s"] = self.accepted / seconds
-        out["bytes_per_s"] = self.bytes_received / seconds
+        span = self.receive_seconds
+        out["messages_per_s"] = (self.accepted - 1) / span if self.accepted > 1 and span > 0 else math.nan
+        out["bytes_per_s"] = (self.bytes_received * (self.accepted - 1) / self.accepted / span
+                              if self.accepted > 1 and span > 0 else math.nan)
         return out
 
     def status_line(self) -> str:

@@ -70,6 +70,7 @@ class VehicleLoop:
         self.ages_s: list[float | None] = []
         self.buffer: list[Message] = []
         self._newest_capture = -float("inf")
+        self._arrivals = (2**63, 0)  # first and last arrival (ns) of an accepted message
 
     def _drain(self) -> None:
         for _ in range(self.inbox.take_oversized()):
@@ -78,6 +79,7 @@ class VehicleLoop:
             message = self.guard.admit(data, received_ns)
             if message is not None:
                 self.report.transport_ms.append((received_ns - message.header.sent_ns) / 1e6)
+                self._arrivals = (min(self._arrivals[0], received_ns), max(self._arrivals[1], received_ns))
                 self.report.out_of_order += message.header.capture_time_s < self._newest_capture
                 self._newest_capture = max(self._newest_capture, message.header.capture_time_s)
                 self.buffer.append(message)
@@ -92,6 +94,7 @@ class VehicleLoop:
                                                       and sweep.timestamp - m.header.capture_time_s > self.max_age_s)]
         r = self.report
         r.received, r.accepted, r.bytes_received = self.guard.received, self.guard.accepted, self.inbox.bytes
+        r.receive_seconds = max(0.0, (self._arrivals[1] - self._arrivals[0]) / 1e9)
         r.rejected = {k.value: v for k, v in self.guard.rejected.items()} | {"overflow": self.inbox.overflowed}
 
     def select(self, sweep: ScheduledSweep) -> Message | None:
