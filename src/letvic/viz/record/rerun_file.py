@@ -6,8 +6,7 @@ per-frame ``Transform3D``, so everything under it is logged in "vehicle_lidar" c
 - ``world/ego``: ``Transform3D`` T_map_from_lidar, the ego pose.
 - ``world/ego/points/vehicle``, ``world/ego/points/infrastructure``: ``Points3D`` (one colour per side;
   the infrastructure cloud is empty on frames without one).
-- ``world/ego/gt``: ``Boxes3D``, the cooperative ground truth (labels "track id, class", not drawn by
-  default: they would cover the predictions' labels).
+- ``world/ego/gt``: ``Boxes3D``, the cooperative ground truth (labels "track id, class").
 - ``world/ego/tracks``: ``Boxes3D``, the predictions (labels "track id, class, score", a stable colour per
   track id, class ids of :data:`~letvic.viz.record.content.CLASS_IDS`).
 - ``world/ego/trajectories``: ``LineStrips3D``, each current track's recent centres.
@@ -15,7 +14,9 @@ per-frame ``Transform3D``, so everything under it is logged in "vehicle_lidar" c
   used infrastructure; ``infrastructure/vehicle_only``: ``Scalars`` 1 for a vehicle-only frame, else 0.
 
 Timelines: ``vehicle_time`` (the vehicle sweep timestamps) and ``frame`` (the recording's frame index).
-A default blueprint shows the 3-D view and the infrastructure plots side by side.
+A default blueprint shows the 3-D view (its camera following ``world/ego``) and the infrastructure plots
+side by side. Labels: drawn for the tracks, kept in the data but not drawn for the GT boxes and the
+trajectories (they would cover the tracks' labels).
 """
 
 from __future__ import annotations
@@ -63,7 +64,11 @@ class RerunFile:
         self._rec.set_log_tick_enabled(False)
         blueprint = rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(origin="/world", name="vehicle and infrastructure (map frame)"),
+                rrb.Spatial3DView(origin="/world", name="vehicle and infrastructure (map frame)",
+                                  # the camera follows the car from behind-left and above (metres, map frame)
+                                  eye_controls=rrb.EyeControls3D(position=[-45.0, -35.0, 40.0],
+                                                                 look_target=[0.0, 0.0, 0.0],
+                                                                 tracking_entity="/world/ego")),
                 rrb.TimeSeriesView(origin="/infrastructure", name="infrastructure message (s) / vehicle-only"),
                 column_shares=[3, 1],
             ),
@@ -108,6 +113,7 @@ class RerunFile:
             [frame.trails[t].astype(np.float32) for t in ids],
             colors=np.array([track_rgb(t) for t in ids], dtype=np.uint8).reshape(-1, 3),
             labels=ids,
+            show_labels=False,
         ))
         if frame.latency_s is not None:
             rec.log("infrastructure/latency_s", rr.Scalars(float(frame.latency_s)))
