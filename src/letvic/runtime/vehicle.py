@@ -85,6 +85,10 @@ class VehicleLoop:
                 self.buffer.append(message)
         self.buffer.sort(key=lambda m: m.header.capture_time_s)
         del self.buffer[:-BUFFER]
+        r = self.report
+        r.received, r.accepted, r.bytes_received = self.guard.received, self.guard.accepted, self.inbox.bytes
+        r.receive_seconds = max(0.0, (self._arrivals[1] - self._arrivals[0]) / 1e9)
+        r.rejected = {k.value: v for k, v in self.guard.rejected.items()} | {"overflow": self.inbox.overflowed}
 
     def _prune(self, sweep: ScheduledSweep) -> None:
         """Forget the messages no later frame can use: those of this frame's paired sequences older than the
@@ -92,10 +96,6 @@ class VehicleLoop:
         paired = self.schedule.paired.get(sweep.sequence_id, frozenset())
         self.buffer = [m for m in self.buffer if not (m.header.sequence_id in paired
                                                       and sweep.timestamp - m.header.capture_time_s > self.max_age_s)]
-        r = self.report
-        r.received, r.accepted, r.bytes_received = self.guard.received, self.guard.accepted, self.inbox.bytes
-        r.receive_seconds = max(0.0, (self._arrivals[1] - self._arrivals[0]) / 1e9)
-        r.rejected = {k.value: v for k, v in self.guard.rejected.items()} | {"overflow": self.inbox.overflowed}
 
     def select(self, sweep: ScheduledSweep) -> Message | None:
         """The newest buffered message usable at ``sweep`` (step 3 of the module docstring), or None."""
