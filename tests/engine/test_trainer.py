@@ -171,6 +171,17 @@ def test_final_validation_is_logged(tmp_path):
     assert none.val_metrics is None  # the fixture's test split is empty: not validated, no crash
 
 
+
+def test_keep_val_weights_keeps_each_intermediate_validations_model(tmp_path):
+    cfg = ["clips.length=2", "num_workers=0", "max_iters=3", "val_split=val", "val_every=1", "checkpoint_every=10"]
+    train(FIXTURE, tmp_path / "k", TrainConfig.for_preset("tiny", cfg + ["keep_val_weights=true"]), progress=False)
+    vals = [r for r in read_log(tmp_path / "k" / "log.jsonl") if r["kind"] == "val"]
+    assert [r.get("weights") for r in vals] == ["step1.safetensors", "step2.safetensors", None]  # None: the final
+    w1, w2 = (load_weights(tmp_path / "k" / f"step{i}.safetensors")[0] for i in (1, 2))
+    assert any(not torch.equal(w1[k], w2[k]) for k in w1)  # two different models
+    train(FIXTURE, tmp_path / "d", TrainConfig.for_preset("tiny", cfg), progress=False)
+    assert not list((tmp_path / "d").glob("step*.safetensors"))  # off by default
+
 def test_presets_backbone_learning_rate():
     # the released x0.1 is kept for the paper preset; small trains its backbone from scratch at full rate
     assert TrainConfig.for_preset("paper").optim.backbone_lr_mult == 0.1

@@ -66,6 +66,9 @@ class TrainConfig:
         train_split / val_split: split names of the SPD root ("" for val: no validation).
         val_every: validate every this many steps (0: only at the end).
         val_latency_frames: infrastructure delay used for validation.
+        keep_val_weights: at every intermediate validation also keep the weights as
+            ``step<N>.safetensors`` (the step's val record names them): a run whose val peaks half-way keeps
+            that model.
         checkpoint_every: write ``last`` every this many steps.
         log_every: write a train log record every this many steps.
         num_workers: DataLoader worker processes.
@@ -100,6 +103,7 @@ class TrainConfig:
     val_split: str = "val"
     val_every: int = 0
     val_latency_frames: int = 0
+    keep_val_weights: bool = False
     checkpoint_every: int = 200
     log_every: int = 10
     num_workers: int = 2
@@ -497,8 +501,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
                                         **stats})
             if cfg.val_every and cfg.val_split and step % cfg.val_every == 0 and step < total and info.is_main:
                 val_metrics = _validate(model, data, cfg)
+                kept = {"weights": checkpoint(f"step{step}").name} if cfg.keep_val_weights else {}
                 if val_metrics is not None:
-                    log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None})
+                    log.log(step, "val", {k: v for k, v in val_metrics.items() if v is not None}, **kept)
             if step % cfg.checkpoint_every == 0:
                 checkpoint("last")
                 saved_step = step
