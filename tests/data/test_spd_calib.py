@@ -119,3 +119,14 @@ def test_round_trip_property(tmp_path_factory, yaw, tilt, t, kind, flat):
         body["translation"] = [v[0] for v in body["translation"]]
         path.write_text(json.dumps(raw))
     _assert_written_as(read_calibration(path, kind), T)
+
+
+def test_a_rotation_whose_product_overflows_is_refused_without_a_warning(recwarn):
+    import pytest
+
+    from letvic.data.spd_calib import transform_from_json
+    from letvic.errors import DataFormatError
+
+    with pytest.raises(DataFormatError, match="not a rotation matrix"):
+        transform_from_json({"rotation": [[1e200, 0, 0], [0, 1, 0], [0, 0, 1]], "translation": [0, 0, 0]}, "c.json")
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]

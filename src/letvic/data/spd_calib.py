@@ -116,8 +116,9 @@ def transform_from_json(obj: Any, path: str | Path, field_prefix: str = "") -> n
     if t.shape != (3,) or not np.isfinite(t).all():
         raise DataFormatError(path, f"expected 3 finite numbers [x, y, z] or [[x], [y], [z]], got {t.size} values",
                               field=field_prefix + "translation")
-    deviation = float(np.abs(R.T @ R - np.eye(3)).max())
-    if deviation > MAX_ROTATION_DEVIATION or np.linalg.det(R) <= 0:
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near 1e308 overflow: refused below, not warned
+        deviation = float(np.abs(R.T @ R - np.eye(3)).max())
+    if not deviation <= MAX_ROTATION_DEVIATION or np.linalg.det(R) <= 0:
         raise DataFormatError(path, f"rotation is not a rotation matrix (max |R^T R - I| = {deviation:.3g}, "
                               f"det = {np.linalg.det(R):.3g})", field=field_prefix + "rotation")
     T = make_transform(R, t)
