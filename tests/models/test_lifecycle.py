@@ -219,17 +219,14 @@ def test_velocity_gain_measures_on_the_refreshed_box():
 
 
 def test_velocity_gain_outside_zero_one_is_refused():
-    from dataclasses import replace
-
     import pytest
 
+    from letvic.engine.trainer import TrainConfig
     from letvic.errors import ConfigError
-    from letvic.models.config import check_model_ranges, tiny
 
-    cfg = tiny()
-    check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.0)))
+    TrainConfig.for_preset("tiny", ["model.tracking.velocity_gain=1.0"])
     with pytest.raises(ConfigError, match=r"model\.tracking\.velocity_gain.*\[0, 1\]"):
-        check_model_ranges(replace(cfg, tracking=replace(cfg.tracking, velocity_gain=1.5)))
+        TrainConfig.for_preset("tiny", ["model.tracking.velocity_gain=1.5"])
 
 
 def test_coasting_report_score_hides_unconfirmed_tracks_only():

@@ -364,15 +364,14 @@ def preset(name: str) -> ModelConfig:
 #: model-config fields (by name, any section) that may be 0; every other integer size or count is >= 1
 _MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses"}
 #: float fields that are fractions: (low, high, high excluded)
-_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False),
-              "velocity_gain": (0.0, 1.0, False)}
+_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False)}
 
 
 def check_model_ranges(cfg: ModelConfig) -> None:
     """Refuse a model configuration whose sizes or weights are outside their meaning (the message names
     the key as ``model.SECTION.FIELD``): integer sizes and counts >= 1 (``extra_levels``,
     ``memory_bank_len``, ``max_misses`` >= 0), every tuple entry of a size likewise, pillar sizes > 0,
-    dropout in [0, 1), batch-norm momentum, focal alpha and the velocity gain in [0, 1], every other number (loss weights,
+    dropout in [0, 1), batch-norm momentum and focal alpha in [0, 1], every other number (loss weights,
     costs, radii, thresholds) >= 0, and each range's maximum above its minimum. Raises ConfigError."""
     for section in fields(cfg):
         sub = getattr(cfg, section.name)
