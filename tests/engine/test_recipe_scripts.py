@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+import pytest
 import torch
 
 from letvic.engine.checkpoint import save_weights
@@ -101,3 +103,34 @@ def test_profile_inference_times_every_module(tmp_path, capsys, load_script):
     assert all(v >= 0 for v in ms.values()) and ms["step"] >= ms["encoder"] + ms["decoder"]
     assert script.main([str(ckpt), "--data", str(FIXTURE), "--frames", "1", "--warmup", "1"]) == 1
     assert "--warmup" in capsys.readouterr().err
+
+
+def test_velocity_errors_measures_a_results_file_against_the_gt(tmp_path, capsys, load_script):
+    from letvic.eval.ground_truth import ground_truth_from_spd
+    from letvic.eval.results import SampleBoxes, Results, ResultKind, ResultsMeta, write_results
+
+    gt = ground_truth_from_spd(FIXTURE, "train")
+    script = load_script("benchmarks/velocity_errors.py")
+
+    def results(velocity_of):  # every GT box reported where it is, with a chosen velocity
+        samples = {}
+        for token, f in gt.frames.items():
+            b = f.boxes
+            v = np.stack([velocity_of(x) for x in np.nan_to_num(b.velocity)]) if len(b) else np.zeros((0, 2))
+            boxes = type(b)(b.center, b.size, b.yaw, v, b.frame)
+            samples[token] = SampleBoxes(token, boxes, f.class_name, np.ones(len(b)), np.array([""] * len(b), object))
+        path = tmp_path / f"r{len(list(tmp_path.iterdir()))}.json"
+        write_results(path, Results(ResultKind.DETECTION, samples, ResultsMeta()))
+        return str(path)
+
+    exact, zero = results(lambda v: v), results(lambda v: np.zeros(2))
+    assert script.main([exact, zero, "--data", str(FIXTURE), "--split", "train", "--json"]) == 0
+    a, b = (json.loads(line) for line in capsys.readouterr().out.splitlines())
+    assert a["matches"] > 0 and a["matches"] == b["matches"]
+    assert a["error"] < 1e-3 and a["speed_ratio_median"] == pytest.approx(1.0, abs=1e-3)
+    assert b["error"] == pytest.approx(b["error_zero"], abs=1e-3) and b["error_zero"] > 0
+    assert script.main([exact, "--data", str(FIXTURE), "--match-m", "nan"]) == 1
+    assert "--match-m" in capsys.readouterr().err
+    (tmp_path / "bad.json").write_text("{")
+    assert script.main([str(tmp_path / "bad.json"), "--data", str(FIXTURE)]) == 1
+    assert "bad.json" in capsys.readouterr().err
