@@ -67,7 +67,7 @@ def _resigned(data: bytes, offset: int, value: bytes, key: SigningKey) -> bytes:
 
 @pytest.mark.parametrize("offset,value,match", [
     (0, b"XXXX", "magic"),
-    (4, struct.pack("<H", 2), "version"),
+    (4, struct.pack("<H", 3), "version"),
     (6, b"\x07", "dtype"),
     (7, b"\x00", "levels"),
     (7, b"\x09", "levels"),

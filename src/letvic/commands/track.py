@@ -24,7 +24,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="tracking results JSON; the detection file goes beside it")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="tracking.KEY=VALUE",
                    help="override an inference setting of the checkpoint's TrackingConfig, e.g. "
-                        "tracking.birth_score=0.3 or tracking.duplicate_radius=0.5 (repeatable)")
+                        "tracking.birth_score=0.3 or tracking.duplicate_radius=0.5, or of its message codec, e.g. "
+                        "message.quantisation=int8 or message.sparsity_threshold=0.5 (repeatable)")
+    p.add_argument("--message", default=None, metavar="PRESET",
+                   help="run with this message codec preset (none, float16, int8, k4, k8, k16, k8_sparse30, "
+                        "k8_sparse50; a bottleneck k* needs a checkpoint trained with it; docs/model.md)")
+    p.add_argument("--message-bytes", action="store_true",
+                   help="also measure the serialised message of every infrastructure sweep used (bytes per frame: "
+                        "median and range printed, per-frame sizes written to OUT.message.json)")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
     p.add_argument("--record", default=None, metavar="FILE",
                    help="also record the run in 3-D over time: FILE.rrd (Rerun) or FILE.mcap (Foxglove); needs "
@@ -80,7 +87,11 @@ def run(args: argparse.Namespace) -> int:
     device = pick_device(args.device)
     out = check_outputs(args.out, inputs=[args.checkpoint])
     record = check_record(args.record, [args.checkpoint, out, detection_path(out)])
-    model = with_tracking_overrides(load_model(args.checkpoint, device), args.overrides)
+    from letvic.engine.message_settings import MessageMeter, is_message_key, with_message
+
+    model = load_model(args.checkpoint, device)
+    model = with_message(model, args.message, [o for o in args.overrides if is_message_key(o)])
+    model = with_tracking_overrides(model, [o for o in args.overrides if not is_message_key(o)])
     split = None if args.split == "all" else args.split
     ds = open_dataset(args.data, split=split, latency_frames=args.latency_frames,
                       latency_convention=LatencyConvention.parse(args.latency_convention))
@@ -88,13 +99,29 @@ def run(args: argparse.Namespace) -> int:
         from letvic.errors import ConfigError
 
         raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to track")
-    run_ = track_dataset(model, ds, progress=not args.no_progress)
+    meter = MessageMeter(model) if args.message_bytes else None
+    run_ = track_dataset(model, ds, progress=not args.no_progress, meter=meter)
     tracking, detection = write_result_pair(out, results_from_predictions(run_.tracking, "tracking"),
                                             results_from_predictions(run_.detection, "detection"))
     print(f"tracked {run_.frames} frames of {len(ds.sequences())} sequences at {run_.ms_per_frame:.0f} ms/frame on "
           f"{device}; vehicle-only frames (no infrastructure sweep, or a LET-V model): {run_.vehicle_only_frames}; "
           f"frames capped at the protocol's box limit: {run_.capped_frames}")
     print(f"wrote {tracking} and {detection}")
+    if meter is not None:
+        import json
+
+        import numpy as np
+
+        from letvic.models.codec_config import describe
+
+        sizes = meter.sizes
+        summary = {"codec": describe(model.cfg.message), "frames": len(sizes),
+                   "median_bytes": float(np.median(sizes)) if sizes else None,
+                   "min_bytes": min(sizes, default=None), "max_bytes": max(sizes, default=None), "bytes": sizes}
+        path = out.with_name(out.stem + ".message.json")
+        path.write_text(json.dumps(summary))
+        print(f"message bytes per frame over {len(sizes)} infrastructure sweeps: median {summary['median_bytes']}, "
+              f"min {summary['min_bytes']}, max {summary['max_bytes']} (len of the signed message); wrote {path}")
     if record is not None:
         from letvic.viz.record.recorder import record_run
 
@@ -104,3 +131,4 @@ def run(args: argparse.Namespace) -> int:
                              progress=not args.no_progress)
         print(f"wrote {summary.path} ({summary.frames} frames)")
     return 0
+

@@ -74,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(args.checkpoint, pick_device(args.device))
     dataset, schedule = open_replay(args.data, args.split)
     guard = MessageGuard(trusted, model_id(model), roadside_shapes(model),
-                         GuardConfig(max_bytes=args.max_message_bytes, window_s=args.window_ms / 1000.0))
+                         GuardConfig(max_bytes=args.max_message_bytes, window_s=args.window_ms / 1000.0),
+                         None if model.message is None else model.message.codec_id())
     inbox = Inbox(args.max_message_bytes)
     tty = sys.stderr.isatty()
 

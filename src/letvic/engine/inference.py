@@ -105,12 +105,14 @@ def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = T
                   min_detection_score: float = DEFAULT_MIN_DETECTION_SCORE,
                   max_detections: int = DEFAULT_MAX_DETECTIONS,
                   max_tracks: int = SPD_NUSCENES_V1.max_boxes_per_sample,
-                  sequences: list[str] | None = None) -> InferenceRun:
+                  sequences: list[str] | None = None, meter=None) -> InferenceRun:
     """Run the model over every sequence of ``dataset`` (in time order), state reset per sequence.
 
     A results file may hold at most ``max_tracks`` boxes per frame (the protocol's limit): a frame
     reporting more keeps its best-scoring tracks (the others stay alive in the model's state).
     ``sequences``: only these sequence ids of the dataset (None: all; an unknown id is a ConfigError).
+    ``meter``: a :class:`~letvic.engine.message_settings.MessageMeter` that measures the message of every
+    infrastructure sweep used (outside the timed step).
     """
     model.eval()
     lifecycle = Lifecycle(model.cfg.tracking)
@@ -133,6 +135,8 @@ def track_dataset(model: LETVIC, dataset: CooperativeDataset, progress: bool = T
             state = out.state
             run.frames += 1
             run.vehicle_only_frames += frame.infrastructure is None or not model.cfg.use_infrastructure
+            if meter is not None and frame.infrastructure is not None and model.cfg.use_infrastructure:
+                meter.measure(frame.infrastructure)
             tracking, detection, capped = frame_predictions(
                 model, out, frame.frame_id, frame.vehicle.T_world_from_lidar, min_detection_score, max_detections,
                 max_tracks)

@@ -24,8 +24,12 @@ import torch.utils.data
 from torch import nn
 from tqdm.auto import tqdm
 
+from letvic.baselines.ffnet.config import FFNetConfig, FFNetStage
+from letvic.baselines.ffnet.config import preset as ffnet_preset
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
+from letvic.baselines.v2vnet.config import V2VNetConfig
+from letvic.baselines.v2vnet.config import preset as v2vnet_preset
 from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_from_name, load_metadata,
                                      load_training_state, load_weights, save_checkpoint_pair, save_weights)
@@ -42,12 +46,20 @@ from letvic.overrides import apply_overrides, from_dict, to_dict
 
 
 class Architecture(enum.Enum):
-    """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section) or the PointPillars baseline
-    (the ``pointpillars`` section, trained frame by frame by
-    :class:`letvic.baselines.pointpillars.training.FrameForward`)."""
+    """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section), or a tracking-by-detection
+    baseline: PointPillars (``pointpillars``), FFNet (``ffnet``) or V2VNet (``v2vnet``), trained frame by
+    frame by :class:`letvic.baselines.pointpillars.training.FrameForward` (FFNet's stage FLOW by
+    :class:`letvic.baselines.ffnet.training.FlowForward`)."""
 
     LETVIC = "letvic"
     POINTPILLARS = "pointpillars"
+    FFNET = "ffnet"
+    V2VNET = "v2vnet"
+
+    @property
+    def is_detector(self) -> bool:
+        """A per-frame detector validated and run through AB3DMOT (every baseline)."""
+        return self is not Architecture.LETVIC
 
 
 @dataclass(frozen=True)
@@ -57,8 +69,11 @@ class TrainConfig:
     Attributes:
         preset: the model preset the ``model`` section starts from (recorded for the record).
         model: the model configuration.
-        architecture: LETVIC (``model``) or POINTPILLARS (``pointpillars``).
+        architecture: LETVIC (``model``), POINTPILLARS (``pointpillars``), FFNET (``ffnet``) or V2VNET
+            (``v2vnet``).
         pointpillars: the PointPillars baseline's configuration (used when ``architecture`` is POINTPILLARS).
+        ffnet: the FFNet baseline's configuration (FFNET), its ``stage`` included.
+        v2vnet: the V2VNet baseline's configuration (V2VNET).
         clips: clip length, latency set, augmentation.
         optim: optimiser and schedule.
         epochs: passes over the training clips (ignored when ``max_iters`` > 0).
@@ -84,6 +99,11 @@ class TrainConfig:
             gradients, BatchNorm statistics frozen - so a step back-propagates through the FPN neck
             and what follows only (JDT3D's single-frame stage on a trained detector; with
             ``init_backbone_from``). LET-VIC only.
+        train_only_message: train the message codec (``model.message``) alone: every other module in eval
+            mode and without gradients - the codec stage after the model's training (``init_from``).
+        message_init_frames: when ``init_from`` has no codec weights (a model trained without one), start the
+            codec's bottleneck from the principal components of this many training sweeps' infrastructure maps
+            (:mod:`letvic.engine.codec_init`; 0: its random initialisation).
         threads: torch intra-op threads per process (0: torch's default). On a shared CPU, 1 thread
             per process avoids the heavy slow-down of oversubscribed OpenMP threads.
         seed: seeds model init, dropout / query-interaction randomness and the clip draws.
@@ -95,6 +115,8 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=lambda: preset("small"))
     architecture: Architecture = Architecture.LETVIC
     pointpillars: PointPillarsConfig = field(default_factory=lambda: pointpillars_preset("small"))
+    ffnet: FFNetConfig = field(default_factory=lambda: ffnet_preset("small"))
+    v2vnet: V2VNetConfig = field(default_factory=lambda: v2vnet_preset("small"))
     clips: ClipConfig = field(default_factory=ClipConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     epochs: int = 20
@@ -112,13 +134,15 @@ class TrainConfig:
     init_from: str = ""
     init_backbone_from: str = ""
     freeze_backbone: bool = False
+    train_only_message: bool = False
+    message_init_frames: int = 32
     threads: int = 0
     seed: int = 0
     bf16: bool = False
     device: str = "auto"
 
     def __post_init__(self) -> None:
-        at_least = {"epochs": 0, "max_iters": 0, "val_every": 0, "val_latency_frames": 0, "checkpoint_every": 1,
+        at_least = {"message_init_frames": 0, "epochs": 0, "max_iters": 0, "val_every": 0, "val_latency_frames": 0, "checkpoint_every": 1,
                     "log_every": 1, "num_workers": 0, "budget_probe_steps": 1, "threads": 0, "seed": 0}
         for name, low in at_least.items():
             value = getattr(self, name)
@@ -160,6 +184,29 @@ class TrainConfig:
                       clips=replace(cfg.clips, length=1), optim=replace(cfg.optim, backbone_lr_mult=1.0))
         return apply_overrides(cfg, list(overrides))
 
+    @classmethod
+    def for_ffnet(cls, name: str, stage: str = "fusion", overrides: list[str] = ()) -> TrainConfig:
+        """FFNet on the PointPillars preset ``name``, trained as PointPillars is (:meth:`for_pointpillars`'s
+        optimiser, schedule and one-frame clips) in stage ``fusion``; stage ``flow`` (run with
+        ``init_from`` = a stage-1 checkpoint) takes clips of 4 consecutive frames at latency 0 (t0, t1 and
+        t2 = t1 + 1 or 2 frames), no augmentation, and validates at 2 frames of latency (at 0 the
+        prediction is the map itself); then ``--set`` overrides."""
+        cfg = cls.for_pointpillars(name)
+        cfg = replace(cfg, architecture=Architecture.FFNET, ffnet=ffnet_preset(name, stage))
+        if cfg.ffnet.stage is FFNetStage.FLOW:
+            from letvic.engine.augment import AugmentConfig
+
+            cfg = replace(cfg, clips=replace(cfg.clips, length=4, latency_frames=(0,), augment=AugmentConfig.off()),
+                          val_latency_frames=2)
+        return apply_overrides(cfg, list(overrides))
+
+    @classmethod
+    def for_v2vnet(cls, name: str, overrides: list[str] = ()) -> TrainConfig:
+        """V2VNet on the PointPillars preset ``name``, trained as PointPillars is (:meth:`for_pointpillars`);
+        then ``--set`` overrides."""
+        cfg = replace(cls.for_pointpillars(name), architecture=Architecture.V2VNET, v2vnet=v2vnet_preset(name))
+        return apply_overrides(cfg, list(overrides))
+
 
 class ClipForward(nn.Module):
     """The whole clip as one ``forward`` (what DDP wraps): frames through ``step`` -> clip loss."""
@@ -171,14 +218,23 @@ class ClipForward(nn.Module):
 
     def forward(self, clip) -> tuple[torch.Tensor, dict[str, float]]:
         self.matcher.start_clip()
+        codec = self.model.message
+        if codec is not None:
+            codec.start_clip()
         state = self.model.initial_state()
         for frame in clip.frames:
             state = self.model.step(frame, state, self.matcher).state
         loss = self.matcher.clip_loss()
+        total = loss.total
+        rate = None if codec is None else codec.rate()
+        if rate is not None:  # the codec's confidence rate term (MessageConfig.rate_weight)
+            total = total + codec.cfg.rate_weight * rate
         stats = {"loss_cls": float(loss.cls.sum().detach()), "loss_box": float(loss.box.sum().detach()),
                  "loss_heatmap": loss.heatmap, "loss_offset": loss.offset,
                  "num_gt": float(sum(f.num_gt for f in loss.frames))}
-        return loss.total, stats
+        if rate is not None:
+            stats["message_rate"] = float(rate.detach())
+        return total, stats
 
 
 def _build(cfg: TrainConfig, device: torch.device) -> tuple[nn.Module, nn.Module, dict]:
@@ -192,6 +248,20 @@ def _build(cfg: TrainConfig, device: torch.device) -> tuple[nn.Module, nn.Module
         model = PointPillars(cfg.pointpillars).to(device)
         return model, FrameForward(model), {"architecture": cfg.architecture.value,
                                             "pointpillars": to_dict(cfg.pointpillars)}
+    if cfg.architecture is Architecture.FFNET:
+        from letvic.baselines.ffnet.detector import FFNet
+        from letvic.baselines.ffnet.training import FlowForward
+        from letvic.baselines.pointpillars.training import FrameForward
+
+        model = FFNet(cfg.ffnet).to(device)
+        forward = FlowForward(model) if cfg.ffnet.stage is FFNetStage.FLOW else FrameForward(model)
+        return model, forward, {"architecture": cfg.architecture.value, "ffnet": to_dict(cfg.ffnet)}
+    if cfg.architecture is Architecture.V2VNET:
+        from letvic.baselines.pointpillars.training import FrameForward
+        from letvic.baselines.v2vnet.detector import V2VNet
+
+        model = V2VNet(cfg.v2vnet).to(device)
+        return model, FrameForward(model), {"architecture": cfg.architecture.value, "v2vnet": to_dict(cfg.v2vnet)}
     model = LETVIC(cfg.model, bf16=cfg.bf16).to(device)
     return model, ClipForward(model), {"model": to_dict(cfg.model)}
 
@@ -235,8 +305,14 @@ def frozen_modules(model: nn.Module) -> list[nn.Module]:
 
 
 def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
-    """``model.train()``, with the ``freeze_backbone`` modules in eval mode and without gradients."""
+    """``model.train()``, with the ``freeze_backbone`` modules in eval mode and without gradients; with
+    ``train_only_message`` every module but the codec so."""
     model.train()
+    if cfg.train_only_message:
+        model.eval()
+        model.requires_grad_(False)
+        model.message.train()
+        model.message.requires_grad_(True)
     if cfg.freeze_backbone:
         for module in frozen_modules(model):
             module.eval()
@@ -266,8 +342,9 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
         ConfigError: a PointPillars checkpoint, or metadata without a model configuration.
     """
     tensors, meta = load_weights(path)
-    if meta.get("architecture") == Architecture.POINTPILLARS.value:
-        raise ConfigError(f"{path}: a PointPillars detector checkpoint; track with it via `letvic baseline --detector`")
+    if meta.get("architecture") in {a.value for a in Architecture if a.is_detector}:
+        raise ConfigError(f"{path}: a {meta['architecture']} detector checkpoint; track with it via "
+                          "`letvic baseline --detector`")
     if "model" not in meta:
         raise ConfigError(f"{path}: checkpoint metadata has no 'model' configuration")
     try:
@@ -320,10 +397,10 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
         return None
     if len(ds) == 0:
         return None
-    if cfg.architecture is Architecture.POINTPILLARS:
+    if cfg.architecture.is_detector:
         from letvic.baselines.pipeline import detect_and_track
 
-        run = detect_and_track(model, ds, progress=False)  # PointPillars + AB3DMOT
+        run = detect_and_track(model, ds, progress=False)  # the baseline's detections + AB3DMOT
     else:
         run = track_dataset(model, ds, progress=False)
     gt = ground_truth_from_spd(data, cfg.val_split)
@@ -377,10 +454,17 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     torch.manual_seed(cfg.seed)
     if cfg.freeze_backbone and cfg.architecture is not Architecture.LETVIC:
         raise ConfigError("freeze_backbone applies to LET-VIC / LET-V training only")
+    if cfg.train_only_message and not (cfg.architecture is Architecture.LETVIC and cfg.model.message.enabled
+                                       and cfg.model.use_infrastructure):
+        raise ConfigError("train_only_message needs a codec: set model.message.* (e.g. "
+                          "model.message.bottleneck_channels=8) on a LET-VIC model")
     model, forward, description = _build(cfg, info.device)
     earlier: dict = {}
     if cfg.init_from and not resume:
         tensors, init_metadata = load_weights(cfg.init_from)
+        new_codec = getattr(model, "message", None) is not None and not any(k.startswith("message.") for k in tensors)
+        if new_codec:  # a model trained without a codec: the codec starts from its own initialisation
+            tensors |= {k: v for k, v in model.state_dict().items() if k.startswith("message.")}
         try:
             check_state_dict(cfg.init_from, tensors, model)  # names a missing / mis-shaped tensor
         except DataFormatError as exc:
@@ -388,6 +472,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
                               f"(tensor {exc.field}: {exc.message})") from None
         model.load_state_dict(tensors)
         earlier = earlier_stages(init_metadata)
+        if new_codec:
+            from letvic.engine.codec_init import init_codec_pca
+
+            kept = init_codec_pca(model, data, cfg.train_split, cfg.message_init_frames, cfg.seed)
+            if info.is_main and kept:
+                print("codec bottleneck from principal components: variance kept per level "
+                      + ", ".join(f"{v:.3f}" for v in kept))
     if cfg.init_backbone_from and cfg.init_from:
         raise ConfigError("init_from and init_backbone_from exclude each other: init_from already sets every "
                           "weight, the pillar nets and trunk included")

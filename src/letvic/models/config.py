@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 from letvic.errors import ConfigError
 from letvic.geometry.bev_grid import BEVGrid
+from letvic.models.codec_config import MessageConfig
 
 VEHICLE_RANGE = (-51.2, -51.2, -5.0, 51.2, 51.2, 3.0)
 INFRASTRUCTURE_RANGE = (0.0, -51.2, -5.0, 102.4, 51.2, 3.0)
@@ -197,6 +198,9 @@ class TrackingConfig:
     that detect query is then not born (0: off, as released; :mod:`letvic.models.lifecycle`). With
     ``refresh_score`` a refreshed track's score becomes the larger of its own and the detect query's;
     with ``refresh_class`` the refresh ignores the track's class and the track reports the detection's.
+    ``refresh_min_score`` > 0 replaces ``miss_score`` as the score a detect query needs to refresh a track
+    (0: ``miss_score``, as before): with ``birth_score`` below ``miss_score`` a detection scoring between the
+    two would otherwise be born as a new identity on top of the track it cannot refresh.
 
     ``velocity_gain``: at inference a carried track's velocity moves toward its measured one - this
     frame's box centre minus last frame's (moved by the ego motion), over the time between them - by this
@@ -219,6 +223,7 @@ class TrackingConfig:
     refresh_min_m: float = 0.0
     refresh_score: bool = False
     refresh_class: bool = False
+    refresh_min_score: float = 0.0
     velocity_gain: float = 0.0
     coasting_report_score: float = 0.0
 
@@ -266,6 +271,7 @@ class ModelConfig:
         decoder: the track-query decoder.
         tracking: lifecycle thresholds.
         loss: criterion weights.
+        message: the infrastructure message codec (:mod:`letvic.models.codec_config`; off by default).
         use_infrastructure: False gives LET-V: infrastructure features are never used (the same path
             as a frame without infrastructure).
     """
@@ -280,9 +286,11 @@ class ModelConfig:
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     loss: LossConfig = field(default_factory=LossConfig)
+    message: MessageConfig = field(default_factory=MessageConfig)
     use_infrastructure: bool = True
 
     def __post_init__(self) -> None:
+        self.message.check(self.trunk.num_levels, self.trunk.fpn_channels)
         if self.trunk.fpn_channels != self.encoder.embed_dims:
             raise ConfigError(
                 f"trunk.fpn_channels ({self.trunk.fpn_channels}) must equal encoder.embed_dims "
@@ -362,9 +370,10 @@ def preset(name: str) -> ModelConfig:
 
 
 #: model-config fields (by name, any section) that may be 0; every other integer size or count is >= 1
-_MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses"}
+_MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses", "levels", "bottleneck_channels", "zstd_level"}
 #: float fields that are fractions: (low, high, high excluded)
-_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False)}
+_FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False),
+              "sparsity_threshold": (0.0, 1.0, True)}
 
 
 def check_model_ranges(cfg: ModelConfig) -> None:

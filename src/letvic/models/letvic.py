@@ -23,6 +23,7 @@ from letvic.data.objects import Detections, TrackedObjects
 from letvic.data.structures import CooperativeFrame
 from letvic.models.bev_encoder import BEVEncoder, SideFeatures
 from letvic.models.box_coder import decode, tensor_to_boxes
+from letvic.models.codec import MessageCodec
 from letvic.models.config import ModelConfig, QueryInit
 from letvic.models.decoder import TrackDecoder, normalized_to_metric
 from letvic.models.duplicates import suppress_duplicates
@@ -120,6 +121,9 @@ class LETVIC(nn.Module):
         self.vehicle_pillars = PillarEncoder(cfg.vehicle_pillars)
         self.infrastructure_pillars = PillarEncoder(cfg.infrastructure_pillars) if cfg.use_infrastructure else None
         self.trunk = BEVTrunk(cfg.trunk, cfg.vehicle_pillars.out_channels)
+        #: the infrastructure message codec (None: the maps are used as they are, the released model)
+        self.message = (MessageCodec(cfg.message, cfg.trunk.fpn_channels, cfg.trunk.num_levels)
+                        if cfg.message.enabled and cfg.use_infrastructure else None)
         self.encoder = BEVEncoder(cfg.encoder, cfg.trunk.num_levels)
         self.query_embedding = self.reference_points = self.heatmap_queries = None
         if cfg.decoder.query_init is QueryInit.LEARNED:
@@ -179,8 +183,9 @@ class LETVIC(nn.Module):
         running statistics hold at inference (one side per batch would normalise each with its own
         statistics in training and with the mixture at inference); that batch computes per side what
         :meth:`roadside_features` computes for the infrastructure alone. Inputs that carry
-        ``infrastructure_levels`` (a message received from the roadside half) use those in place of
-        running the infrastructure side here.
+        ``infrastructure_levels`` (a message received from the roadside half, already decoded) use those in
+        place of running the infrastructure side here; else a model with a codec (``cfg.message``) passes the
+        infrastructure maps through its round trip (:class:`~letvic.models.codec.MessageCodec`).
         """
         eye = torch.eye(4, device=self.device)[None]
         zero = torch.zeros(1, device=self.device)
@@ -198,6 +203,8 @@ class LETVIC(nn.Module):
                 veh_levels, inf_levels = [lv[:1] for lv in levels], [lv[1:] for lv in levels]
             else:
                 veh_levels, inf_levels = self.trunk(veh_canvas), self.trunk(inf_canvas)
+            if self.message is not None:
+                inf_levels = self.message(inf_levels)
         return [SideFeatures(veh_levels, self.vehicle_pillars.grid, eye, zero),
                 SideFeatures(inf_levels, self.infrastructure_pillars.grid, inputs.T_inf_from_veh,
                              inputs.infrastructure_time_offset_s)]

@@ -67,9 +67,11 @@ class MessageGuard:
     """
 
     def __init__(self, trusted: list[TrustedKey], model_id: bytes | None = None,
-                 level_shapes: list[tuple[int, int, int]] | None = None, config: GuardConfig = GuardConfig()) -> None:
+                 level_shapes: list[tuple[int, int, int]] | None = None, config: GuardConfig = GuardConfig(),
+                 codec_id: bytes | None = None) -> None:
         self.keys = {k.key_id: k for k in trusted}
         self.model_id = model_id
+        self.codec_id = codec_id  # the vehicle model's codec (None: it has none, version-2 messages are refused)
         self.level_shapes = None if level_shapes is None else [tuple(s) for s in level_shapes]
         self.config = config
         self.accepted = 0
@@ -109,7 +111,13 @@ class MessageGuard:
         if self.model_id is not None and h.model_id != self.model_id:
             raise MessageRejected(Rejection.INCOMPATIBLE, f"model id {h.model_id.hex()}, this vehicle runs "
                                                           f"{self.model_id.hex()} (another checkpoint)")
+        if h.version != 1 and h.codec_id != self.codec_id:
+            raise MessageRejected(Rejection.INCOMPATIBLE, f"codec id {h.codec_id.hex()}, this vehicle's model has "
+                                  f"{'no codec' if self.codec_id is None else self.codec_id.hex()}")
         shapes = [(h.channels, rows, cols) for rows, cols in h.level_shapes]
+        if h.version != 1 and self.level_shapes is not None:  # a codec's message: k code channels, the maps' sides
+            shapes = [(c, rows, cols) for (c, _, _), (rows, cols) in zip(self.level_shapes, h.level_shapes)]
+            shapes += [(h.channels, *s) for s in h.level_shapes[len(self.level_shapes):]]
         if self.level_shapes is not None and shapes != self.level_shapes:
             raise MessageRejected(Rejection.INCOMPATIBLE, f"maps {shapes}, the model expects {self.level_shapes}")
         skew_s = (received_ns - h.sent_ns) / 1e9
@@ -122,7 +130,7 @@ class MessageGuard:
         if len(seen.heap) >= self.config.replay_memory and h.sequence_number < seen.heap[0]:
             raise MessageRejected(Rejection.REPLAYED, f"sequence number {h.sequence_number} is older than the "
                                                       f"replay memory ({self.config.replay_memory} numbers)")
-        if not all(np.isfinite(lv).all() for lv in message.levels()):
+        if h.version == 1 and not all(np.isfinite(lv).all() for lv in message.levels()):  # version 2: in parse
             raise MessageRejected(Rejection.MALFORMED, "the feature maps hold a non-finite value")
         seen.members.add(h.sequence_number)
         heapq.heappush(seen.heap, h.sequence_number)

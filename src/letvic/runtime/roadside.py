@@ -81,7 +81,7 @@ def run_roadside(model: LETVIC, dataset: CooperativeDataset, schedule: ReplaySch
         t0 = time.perf_counter()
         features = roadside_features(model, frame)
         try:
-            data = encode(features, key, counter.next(), model_digest, dtype)
+            data = encode(features, key, counter.next(), model_digest, dtype, codec=model.message)
         except ValueError:  # a NaN in the maps
             report.unsendable += 1
             continue

@@ -119,7 +119,8 @@ class VehicleLoop:
                 break
             self._drain()
             message = self.select(sweep)
-            features = None if message is None else message.features(self.tracker.model.device)
+            features = None if message is None else message.features(
+                self.tracker.model.device, self.tracker.model.message)
             frame = self.tracker.step(vehicle, features, sweep.system_error_offset)
             self.tracking.append(frame.tracking)
             self.detection.append(frame.detection)
