@@ -40,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--assets", default=None,
                    help="folder of the shipped checkpoints (default: the package's assets/models)")
     p.add_argument("--visual-frames", type=number(int, at_least=0), default=8, help="frames in the visual comparison (0: none)")
+    p.add_argument("--bandwidth", action="store_true",
+                   help="also the bandwidth table: the message codec settings at 0 and 300 ms on the main data "
+                        "(OUT/bandwidth.md, OUT/plots/bandwidth.png, results.json's 'bandwidth'; docs/benchmark.md)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -68,4 +71,13 @@ def run(args: argparse.Namespace) -> int:
           f"{len(report.log.records) - ran} cached ({report.seconds:.0f} s)")
     print(f"wrote {report.results_md}, {report.results_json}, {len(report.plots)} plots, "
           f"{len(report.visual)} visual frames" + (f", {report.gif}" if report.gif else ""))
+    if args.bandwidth:
+        from letvic.engine.distributed import pick_device
+        from letvic.suite.bandwidth import bandwidth_markdown, run_bandwidth, write_bandwidth
+
+        root = cfg.data or cfg.out / "data" / "benchmark"
+        records = run_bandwidth(root, cfg.split, cfg.assets, cfg.out, pick_device(cfg.device), report.log,
+                                report.rows, report.costs, progress=cfg.progress)
+        md, png = write_bandwidth(records, cfg.out)
+        print("\n" + bandwidth_markdown(records) + f"wrote {md}" + (f", {png}" if png else ""))
     return 0
