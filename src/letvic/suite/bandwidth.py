@@ -7,8 +7,8 @@ the codec checkpoints ``letvic_small_codec_k{4,8,16}`` (a learned k-channel bott
 ``k8`` also at two sparsity thresholds). A setting is tracked on the suite's main dataset with
 :func:`~letvic.engine.inference.track_dataset` while a :class:`~letvic.engine.message_settings.MessageMeter`
 serialises the message of every infrastructure sweep; ``bytes_per_frame`` is the median of those ``len()``.
-PointPillars late fusion (boxes) and early fusion (points) come from the same run's latency rows and cost
-rows (their bytes: the cost stage's float32 figure). Tracking and evaluation are cached like the other stages
+PointPillars late fusion (boxes) and early fusion (points), and FFNet (issue 19) when the run has it, come from
+the same run's latency rows and cost rows (their bytes: the cost stage's float32 figure). Tracking and evaluation are cached like the other stages
 (keys: checkpoint sha256, codec settings, data, split, latency).
 """
 
@@ -31,7 +31,8 @@ BANDWIDTH_VERSION = 1
 #: the latencies of the table (ms)
 LATENCIES_MS = (0, 300)
 #: the fusion baselines beside the codec (model name in the latency suite, what they send)
-BASELINES = (("pointpillars_small_late", "late fusion (boxes)"), ("pointpillars_small_early", "early fusion (points)"))
+BASELINES = (("pointpillars_small_late", "late fusion (boxes)"), ("pointpillars_small_early", "early fusion (points)"),
+             ("ffnet_small", "FFNet (features + flow)"))
 
 
 @dataclass(frozen=True)
@@ -43,12 +44,12 @@ class BandwidthSetting:
 
 
 def bandwidth_settings() -> list[BandwidthSetting]:
-    """The settings of the table, in its order."""
+    """The settings of the table, in the order they run (the table lists them by size)."""
     base, k8 = "letvic_small.safetensors", "letvic_small_codec.safetensors"
-    return [BandwidthSetting("none", base), BandwidthSetting("float16", base), BandwidthSetting("int8", base),
-            BandwidthSetting("k16", "letvic_small_codec_k16.safetensors"), BandwidthSetting("k8", k8),
-            BandwidthSetting("k4", "letvic_small_codec_k4.safetensors"),
-            BandwidthSetting("k8_sparse30", k8), BandwidthSetting("k8_sparse50", k8)]
+    return [BandwidthSetting("none", base), BandwidthSetting("k8", k8), BandwidthSetting("k8_sparse30", k8),
+            BandwidthSetting("k8_sparse50", k8), BandwidthSetting("float16", base), BandwidthSetting("int8", base),
+            BandwidthSetting("k16", "letvic_small_codec_k16.safetensors"),
+            BandwidthSetting("k4", "letvic_small_codec_k4.safetensors")]
 
 
 @dataclass
@@ -142,11 +143,16 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def bandwidth_markdown(records: list[BandwidthRecord]) -> str:
-    """The table: one line per codec, bytes per frame and mAP / AMOTA at each latency."""
+    """The table: one line per codec (largest message first, unavailable ones last), bytes per frame and
+    mAP / AMOTA at each latency."""
     lines = ["| codec | checkpoint | bytes / frame (median) | min - max | "
              + " | ".join(f"mAP {ms} ms | AMOTA {ms} ms" for ms in LATENCIES_MS) + " |",
              "|---|---|---|---|" + "---|---|" * len(LATENCIES_MS)]
-    for codec in dict.fromkeys(r.codec for r in records):
+    def size(codec: str) -> float:
+        first = next(r for r in records if r.codec == codec)
+        return -(first.bytes_per_frame or -math.inf)
+
+    for codec in sorted(dict.fromkeys(r.codec for r in records), key=size):  # largest message first
         group = {r.latency_ms: r for r in records if r.codec == codec}
         first = group[LATENCIES_MS[0]]
         if first.status != "ok":
