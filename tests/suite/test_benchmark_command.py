@@ -16,10 +16,10 @@ def test_benchmark_without_checkpoints(tmp_path, capsys):
                "--assets", str(tmp_path / "none"), "--preset", "tiny", "--no-progress"])
     assert rc == 0
     data = json.loads((out / "results.json").read_text())
-    assert len(data["rows"]) == 7 * 2 and {r["status"] for r in data["rows"]} == {"not available (run with --train)"}
+    assert len(data["rows"]) == 9 * 2 and {r["status"] for r in data["rows"]} == {"not available (run with --train)"}
     assert data["latencies_ms"] == [0, 100] and data["suites"] == ["latency"]
     assert "not available (run with --train)" in (out / "results.md").read_text()
-    assert "0/14 rows with metrics" in capsys.readouterr().out
+    assert "0/18 rows with metrics" in capsys.readouterr().out
 
 
 def test_benchmark_bad_flags(tmp_path, capsys):

@@ -37,12 +37,15 @@ def test_clean_sim_keeps_the_scenes_and_drops_the_error():
 def test_model_entries_match_the_checkpoint_names():
     entries = model_entries()
     names = [e.name for e in entries]
-    assert names[:7] == ["letvic_small", "letv_small", "pointpillars_small_vehicle", "pointpillars_small_early",
-                         "pointpillars_small_intermediate", "pointpillars_small_late", "letvic_small_ab3dmot"]
-    assert names[7:11] == [f"letvic_small_cec_{m}" for m in ("none", "global", "per_query", "predicted")]
+    assert names[:9] == ["letvic_small", "letv_small", "pointpillars_small_vehicle", "pointpillars_small_early",
+                         "pointpillars_small_intermediate", "pointpillars_small_late", "letvic_small_ab3dmot",
+                         "ffnet_small", "v2vnet_small"]
+    assert names[9:13] == [f"letvic_small_cec_{m}" for m in ("none", "global", "per_query", "predicted")]
     assert all(e.checkpoint == ASSETS / f"{e.train_name}.safetensors" for e in entries)
     assert all(e.train_name == e.name for e in entries if e.name != "letvic_small_ab3dmot")
     assert {e.kind for e in entries[2:6]} == {ModelKind.POINTPILLARS}
+    assert [e.kind for e in entries[7:9]] == [ModelKind.FFNET, ModelKind.V2VNET]
+    assert all(e.kind.tracked_by_ab3dmot and e.suite is Suite.LATENCY for e in entries[7:9])
     sparse = [e for e in entries if e.suite is Suite.SPARSE]
     assert [e.display for e in sparse] == ["LET-V", "LET-VIC"] and all(e.train_data is DataKind.SPARSE for e in sparse)
     assert model_entries("tiny", Path("/x"))[0].checkpoint == Path("/x/letvic_tiny.safetensors")
@@ -69,6 +72,9 @@ def test_train_configs_of_the_entries():
     assert by_name["letv_tiny"].train_config().model.use_infrastructure is False
     pp = by_name["pointpillars_tiny_late"].train_config()
     assert pp.architecture is Architecture.POINTPILLARS and pp.pointpillars.fusion.value == "late"
+    ff, vv = by_name["ffnet_tiny"].train_config(), by_name["v2vnet_tiny"].train_config()
+    assert ff.architecture is Architecture.FFNET and ff.ffnet.stage.value == "fusion" and ff.clips.length == 1
+    assert vv.architecture is Architecture.V2VNET and vv.v2vnet.rounds == 2
     with pytest.raises(ConfigError, match="unknown key"):
         by_name["letvic_tiny"].train_config(("model.nope=1",))
 

@@ -27,10 +27,10 @@ def first_run(tmp_path_factory):
 
 def test_all_suites_write_every_output(first_run):
     cfg, report = first_run
-    # latency: 7 models (with LET-VIC detections + AB3DMOT), cec: 4 modes x (error, no error), sparse: 2 models;
-    # each at 2 latencies
+    # latency: 9 models (with LET-VIC detections + AB3DMOT, FFNet, V2VNet), cec: 4 modes x (error, no error),
+    # sparse: 2 models; each at 2 latencies
     by_suite = {s.value: [r for r in report.rows if r.suite == s.value] for s in Suite}
-    assert len(by_suite["latency"]) == 7 * 2 and len(by_suite["cec"]) == 4 * 2 * 2 and len(by_suite["sparse"]) == 2 * 2
+    assert len(by_suite["latency"]) == 9 * 2 and len(by_suite["cec"]) == 4 * 2 * 2 and len(by_suite["sparse"]) == 2 * 2
     assert all(r.ok for r in report.rows), [(r.model, r.status) for r in report.rows if not r.ok]
     for r in report.rows:
         assert 0.0 <= r.mAP <= 1.0 and r.AMOTA is not None and r.mAP_car is not None and r.frames > 0
@@ -60,7 +60,7 @@ def test_all_suites_write_every_output(first_run):
         assert png.is_file() and png.stat().st_size > 10_000 and f"]({png.relative_to(cfg.out)})" in md
     assert len(report.visual) == 2 and all(p.is_file() for p in report.visual)
     with Image.open(report.gif) as gif:
-        assert gif.n_frames == 2 and gif.size[0] > 6 * gif.size[1]  # GT + 7 latency-suite models side by side
+        assert gif.n_frames == 2 and gif.size[0] > 6 * gif.size[1]  # GT + 9 latency-suite models side by side
 
     costs = {c.model: c for c in report.costs}
     assert len(costs) == len(data["checkpoints"])
@@ -75,6 +75,11 @@ def test_all_suites_write_every_output(first_run):
     assert early.sent_bytes_fp32 == pytest.approx(early.raw_points_bytes, rel=0.5)  # early fusion sends the points
     assert mid.sent_bytes_fp32 > 0 and costs["pointpillars_tiny_vehicle"].sent_bytes_fp32 == 0
     assert costs["pointpillars_tiny_late"].sent_bytes_fp32 >= 0
+    for name in ("ffnet_tiny", "v2vnet_tiny"):  # the serialised message: fp16 about half the fp32 bytes
+        c = costs[name]
+        assert c.parameters > 0 and c.macs > 0 and c.ms_per_frame > 0 and c.what_is_sent.endswith("serialised")
+        assert 0.4 * c.sent_bytes_fp32 < c.sent_bytes_fp16 < 0.6 * c.sent_bytes_fp32
+    assert "FFNet + AB3DMOT" in md and "V2VNet + AB3DMOT" in md
     diag = costs["letvic_tiny_ab3dmot"]  # LET-VIC's model, and what it is sent; its time adds AB3DMOT's
     assert (diag.parameters, diag.macs, diag.sent_bytes_fp32, diag.what_is_sent) == \
         (vic.parameters, vic.macs, vic.sent_bytes_fp32, vic.what_is_sent) and diag.ms_per_frame > 0

@@ -3,9 +3,10 @@
 Any detector with the small :class:`FrameDetector` interface can be tracked: the PointPillars
 baselines (:class:`~letvic.baselines.pointpillars.detector.PointPillars`) and LET-VIC's own
 detections (:class:`~letvic.baselines.letvic_detector.LETVICDetector`, the suite's diagnostic row
-"LET-VIC detections + AB3DMOT"). :func:`load_detector` rebuilds a PointPillars detector from a
+"LET-VIC detections + AB3DMOT"), FFNet and V2VNet (:mod:`letvic.baselines.ffnet`,
+:mod:`letvic.baselines.v2vnet`). :func:`load_detector` rebuilds a PointPillars detector from a
 weights file written by ``letvic train --model pointpillars`` (its configuration travels in the
-metadata); :func:`load_frame_detector` takes either kind of checkpoint. :func:`detect_and_track`
+metadata); :func:`load_frame_detector` takes any kind of checkpoint (by its ``architecture``). :func:`detect_and_track`
 runs a detector over every sequence of an :class:`~letvic.data.spd_reader.SPDDataset` (time order,
 the detector reset and a fresh tracker per sequence) and returns the same
 :class:`~letvic.engine.inference.InferenceRun` as LET-VIC's ``track_dataset``, so the results files
@@ -64,47 +65,68 @@ class FrameDetector(Protocol):
     def vehicle_only(self, frame: CooperativeFrame) -> bool: ...
 
 
+def _load_baseline(path: str | Path, device: torch.device | str, architecture: str, config_type: type,
+                   model_type: type) -> torch.nn.Module:
+    """A baseline detector (in eval mode) whose configuration travels in the metadata under ``architecture``.
+
+    Raises:
+        DataFormatError: not a checkpoint of that architecture, an invalid / unbuildable configuration,
+            or a missing / mis-shaped tensor.
+    """
+    tensors, meta = load_weights(path)
+    arch = meta.get("architecture", "letvic")
+    if arch != architecture or architecture not in meta:
+        raise DataFormatError(path, f"not a {model_type.__name__} checkpoint (architecture {arch!r}; expected "
+                                    f"{architecture!r} with a {architecture!r} configuration)",
+                              field="metadata.letvic.architecture")
+    try:
+        cfg = from_dict(config_type, meta[architecture])
+    except (ValueError, TypeError, KeyError) as exc:  # ConfigError is a ValueError
+        raise DataFormatError(path, f"invalid {model_type.__name__} configuration ({exc})",
+                              field=f"metadata.letvic.{architecture}") from None
+    try:  # a stored configuration that parses but does not build is bad input too
+        model = model_type(cfg)
+    except (ValueError, TypeError, RuntimeError, ZeroDivisionError, IndexError) as exc:
+        raise DataFormatError(path, f"its {model_type.__name__} configuration does not build ({type(exc).__name__}: "
+                              f"{str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ''})",
+                              field=f"metadata.letvic.{architecture}") from None
+    check_state_dict(path, tensors, model)  # a missing / mis-shaped tensor is named, in one line
+    model.load_state_dict(tensors)
+    return model.to(device).eval()
+
+
 def load_detector(path: str | Path, device: torch.device | str = "cpu") -> PointPillars:
     """A PointPillars detector (in eval mode) from a weights file written by training.
 
     Raises:
         DataFormatError: if the file is not a PointPillars checkpoint (e.g. a LET-VIC one).
     """
-    tensors, meta = load_weights(path)
-    arch = meta.get("architecture", "letvic")
-    if arch != ARCHITECTURE or "pointpillars" not in meta:
-        raise DataFormatError(path, f"not a PointPillars checkpoint (architecture {arch!r}; expected "
-                                    f"{ARCHITECTURE!r} with a 'pointpillars' configuration)",
-                              field="metadata.letvic.architecture")
-    try:
-        cfg = from_dict(PointPillarsConfig, meta["pointpillars"])
-    except (ValueError, TypeError, KeyError) as exc:  # ConfigError is a ValueError
-        raise DataFormatError(path, f"invalid PointPillars configuration ({exc})",
-                              field="metadata.letvic.pointpillars") from None
-    try:  # a stored configuration that parses but does not build is bad input too
-        model = PointPillars(cfg)
-    except (ValueError, TypeError, RuntimeError, ZeroDivisionError, IndexError) as exc:
-        raise DataFormatError(path, f"its PointPillars configuration does not build ({type(exc).__name__}: "
-                              f"{str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ''})",
-                              field="metadata.letvic.pointpillars") from None
-    check_state_dict(path, tensors, model)  # a missing / mis-shaped tensor is named, in one line
-    model.load_state_dict(tensors)
-    return model.to(device).eval()
+    return _load_baseline(path, device, ARCHITECTURE, PointPillarsConfig, PointPillars)
 
 
 def load_frame_detector(path: str | Path, device: torch.device | str = "cpu") -> FrameDetector:
-    """A :class:`FrameDetector` (in eval mode) from a weights file written by training: a PointPillars
-    checkpoint gives its detector (:func:`load_detector`), a LET-VIC / LET-V one a
-    :class:`~letvic.baselines.letvic_detector.LETVICDetector` (the model's own detections).
+    """A :class:`FrameDetector` (in eval mode) from a weights file written by training, by its
+    ``architecture`` metadata: PointPillars (:func:`load_detector`), FFNet or V2VNet (their detectors),
+    else LET-VIC / LET-V: a :class:`~letvic.baselines.letvic_detector.LETVICDetector` (the model's own
+    detections).
 
     Raises:
-        DataFormatError: an unreadable file, or a PointPillars checkpoint that does not load.
+        DataFormatError: an unreadable file, or a baseline checkpoint that does not load.
         ConfigError: a LET-VIC checkpoint without its model configuration.
     """
     from letvic.engine.checkpoint import load_metadata
 
-    if load_metadata(path).get("architecture", "letvic") == ARCHITECTURE:
+    arch = load_metadata(path).get("architecture", "letvic")
+    if arch == ARCHITECTURE:
         return load_detector(path, device)
+    if arch == "ffnet":
+        from letvic.baselines.ffnet import FFNet, FFNetConfig
+
+        return _load_baseline(path, device, arch, FFNetConfig, FFNet)
+    if arch == "v2vnet":
+        from letvic.baselines.v2vnet import V2VNet, V2VNetConfig
+
+        return _load_baseline(path, device, arch, V2VNetConfig, V2VNet)
     from letvic.baselines.letvic_detector import LETVICDetector
     from letvic.engine.trainer import load_model
 

@@ -1,6 +1,7 @@
 r"""Tracking by detection: a detector per frame, AB3DMOT across frames; writes the results files.
 
-The detector is a PointPillars checkpoint (``letvic train --model pointpillars``), or a LET-VIC /
+The detector is a PointPillars, FFNet or V2VNet checkpoint (``letvic train --model
+pointpillars|ffnet|v2vnet``), or a LET-VIC /
 LET-V checkpoint: then LET-VIC's own per-frame detections (the boxes of its detection results file)
 are tracked by AB3DMOT instead of by its query life cycle ("LET-VIC detections + AB3DMOT", a
 diagnostic that separates detection quality from association).
@@ -22,7 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.formatter_class = argparse.RawDescriptionHelpFormatter
     p.add_argument("--detector", required=True,
-                   help="detector weights (.safetensors): PointPillars (letvic train --model pointpillars), or "
+                   help="detector weights (.safetensors): PointPillars, FFNet, V2VNet (letvic train --model "
+                        "pointpillars|ffnet|v2vnet), or "
                         "LET-VIC / LET-V (letvic train): its own detections, tracked by AB3DMOT")
     p.add_argument("--data", required=True, help="SPD root")
     p.add_argument("--split", default="val", help="train, val, test or all (default val)")
@@ -45,6 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from letvic.baselines.ab3dmot.tracker import AB3DMOTConfig, TrackingFrame
     from letvic.baselines.pipeline import DEFAULT_TRACKING_MIN_SCORE, detect_and_track, load_frame_detector
+    from letvic.baselines.fused_detector import FusedMapDetector
     from letvic.baselines.pointpillars.detector import PointPillars
     from letvic.commands.track import check_outputs, check_record, detection_path, write_result_pair
     from letvic.data.latency import LatencyConvention
@@ -71,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
                                             results_from_predictions(run_.detection, "detection"))
     if isinstance(detector, PointPillars):
         name = f"PointPillars ({detector.cfg.fusion.value} fusion)"
+    elif isinstance(detector, FusedMapDetector):  # FFNet, V2VNet
+        name = type(detector).__name__
     else:  # a LETVICDetector: the model's own detections
         name = ("LET-VIC" if detector.model.cfg.use_infrastructure else "LET-V") + " detections"
     print(f"{name} + AB3DMOT ({args.tracking_frame} frame): "

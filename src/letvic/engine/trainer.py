@@ -24,8 +24,12 @@ import torch.utils.data
 from torch import nn
 from tqdm.auto import tqdm
 
+from letvic.baselines.ffnet.config import FFNetConfig, FFNetStage
+from letvic.baselines.ffnet.config import preset as ffnet_preset
 from letvic.baselines.pointpillars.config import PointPillarsConfig
 from letvic.baselines.pointpillars.config import preset as pointpillars_preset
+from letvic.baselines.v2vnet.config import V2VNetConfig
+from letvic.baselines.v2vnet.config import preset as v2vnet_preset
 from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_from_name, load_metadata,
                                      load_training_state, load_weights, save_checkpoint_pair, save_weights)
@@ -42,12 +46,20 @@ from letvic.overrides import apply_overrides, from_dict, to_dict
 
 
 class Architecture(enum.Enum):
-    """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section) or the PointPillars baseline
-    (the ``pointpillars`` section, trained frame by frame by
-    :class:`letvic.baselines.pointpillars.training.FrameForward`)."""
+    """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section), or a tracking-by-detection
+    baseline: PointPillars (``pointpillars``), FFNet (``ffnet``) or V2VNet (``v2vnet``), trained frame by
+    frame by :class:`letvic.baselines.pointpillars.training.FrameForward` (FFNet's stage FLOW by
+    :class:`letvic.baselines.ffnet.training.FlowForward`)."""
 
     LETVIC = "letvic"
     POINTPILLARS = "pointpillars"
+    FFNET = "ffnet"
+    V2VNET = "v2vnet"
+
+    @property
+    def is_detector(self) -> bool:
+        """A per-frame detector validated and run through AB3DMOT (every baseline)."""
+        return self is not Architecture.LETVIC
 
 
 @dataclass(frozen=True)
@@ -57,8 +69,11 @@ class TrainConfig:
     Attributes:
         preset: the model preset the ``model`` section starts from (recorded for the record).
         model: the model configuration.
-        architecture: LETVIC (``model``) or POINTPILLARS (``pointpillars``).
+        architecture: LETVIC (``model``), POINTPILLARS (``pointpillars``), FFNET (``ffnet``) or V2VNET
+            (``v2vnet``).
         pointpillars: the PointPillars baseline's configuration (used when ``architecture`` is POINTPILLARS).
+        ffnet: the FFNet baseline's configuration (FFNET), its ``stage`` included.
+        v2vnet: the V2VNet baseline's configuration (V2VNET).
         clips: clip length, latency set, augmentation.
         optim: optimiser and schedule.
         epochs: passes over the training clips (ignored when ``max_iters`` > 0).
@@ -100,6 +115,8 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=lambda: preset("small"))
     architecture: Architecture = Architecture.LETVIC
     pointpillars: PointPillarsConfig = field(default_factory=lambda: pointpillars_preset("small"))
+    ffnet: FFNetConfig = field(default_factory=lambda: ffnet_preset("small"))
+    v2vnet: V2VNetConfig = field(default_factory=lambda: v2vnet_preset("small"))
     clips: ClipConfig = field(default_factory=ClipConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     epochs: int = 20
@@ -167,6 +184,29 @@ class TrainConfig:
                       clips=replace(cfg.clips, length=1), optim=replace(cfg.optim, backbone_lr_mult=1.0))
         return apply_overrides(cfg, list(overrides))
 
+    @classmethod
+    def for_ffnet(cls, name: str, stage: str = "fusion", overrides: list[str] = ()) -> TrainConfig:
+        """FFNet on the PointPillars preset ``name``, trained as PointPillars is (:meth:`for_pointpillars`'s
+        optimiser, schedule and one-frame clips) in stage ``fusion``; stage ``flow`` (run with
+        ``init_from`` = a stage-1 checkpoint) takes clips of 4 consecutive frames at latency 0 (t0, t1 and
+        t2 = t1 + 1 or 2 frames), no augmentation, and validates at 2 frames of latency (at 0 the
+        prediction is the map itself); then ``--set`` overrides."""
+        cfg = cls.for_pointpillars(name)
+        cfg = replace(cfg, architecture=Architecture.FFNET, ffnet=ffnet_preset(name, stage))
+        if cfg.ffnet.stage is FFNetStage.FLOW:
+            from letvic.engine.augment import AugmentConfig
+
+            cfg = replace(cfg, clips=replace(cfg.clips, length=4, latency_frames=(0,), augment=AugmentConfig.off()),
+                          val_latency_frames=2)
+        return apply_overrides(cfg, list(overrides))
+
+    @classmethod
+    def for_v2vnet(cls, name: str, overrides: list[str] = ()) -> TrainConfig:
+        """V2VNet on the PointPillars preset ``name``, trained as PointPillars is (:meth:`for_pointpillars`);
+        then ``--set`` overrides."""
+        cfg = replace(cls.for_pointpillars(name), architecture=Architecture.V2VNET, v2vnet=v2vnet_preset(name))
+        return apply_overrides(cfg, list(overrides))
+
 
 class ClipForward(nn.Module):
     """The whole clip as one ``forward`` (what DDP wraps): frames through ``step`` -> clip loss."""
@@ -208,6 +248,20 @@ def _build(cfg: TrainConfig, device: torch.device) -> tuple[nn.Module, nn.Module
         model = PointPillars(cfg.pointpillars).to(device)
         return model, FrameForward(model), {"architecture": cfg.architecture.value,
                                             "pointpillars": to_dict(cfg.pointpillars)}
+    if cfg.architecture is Architecture.FFNET:
+        from letvic.baselines.ffnet.detector import FFNet
+        from letvic.baselines.ffnet.training import FlowForward
+        from letvic.baselines.pointpillars.training import FrameForward
+
+        model = FFNet(cfg.ffnet).to(device)
+        forward = FlowForward(model) if cfg.ffnet.stage is FFNetStage.FLOW else FrameForward(model)
+        return model, forward, {"architecture": cfg.architecture.value, "ffnet": to_dict(cfg.ffnet)}
+    if cfg.architecture is Architecture.V2VNET:
+        from letvic.baselines.pointpillars.training import FrameForward
+        from letvic.baselines.v2vnet.detector import V2VNet
+
+        model = V2VNet(cfg.v2vnet).to(device)
+        return model, FrameForward(model), {"architecture": cfg.architecture.value, "v2vnet": to_dict(cfg.v2vnet)}
     model = LETVIC(cfg.model, bf16=cfg.bf16).to(device)
     return model, ClipForward(model), {"model": to_dict(cfg.model)}
 
@@ -288,8 +342,9 @@ def load_model(path: str | Path, device: torch.device | str = "cpu") -> LETVIC:
         ConfigError: a PointPillars checkpoint, or metadata without a model configuration.
     """
     tensors, meta = load_weights(path)
-    if meta.get("architecture") == Architecture.POINTPILLARS.value:
-        raise ConfigError(f"{path}: a PointPillars detector checkpoint; track with it via `letvic baseline --detector`")
+    if meta.get("architecture") in {a.value for a in Architecture if a.is_detector}:
+        raise ConfigError(f"{path}: a {meta['architecture']} detector checkpoint; track with it via "
+                          "`letvic baseline --detector`")
     if "model" not in meta:
         raise ConfigError(f"{path}: checkpoint metadata has no 'model' configuration")
     try:
@@ -342,10 +397,10 @@ def _validate(model: LETVIC, data: Path, cfg: TrainConfig) -> dict | None:
         return None
     if len(ds) == 0:
         return None
-    if cfg.architecture is Architecture.POINTPILLARS:
+    if cfg.architecture.is_detector:
         from letvic.baselines.pipeline import detect_and_track
 
-        run = detect_and_track(model, ds, progress=False)  # PointPillars + AB3DMOT
+        run = detect_and_track(model, ds, progress=False)  # the baseline's detections + AB3DMOT
     else:
         run = track_dataset(model, ds, progress=False)
     gt = ground_truth_from_spd(data, cfg.val_split)

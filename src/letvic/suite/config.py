@@ -44,19 +44,21 @@ class Suite(enum.Enum):
 
 
 class ModelKind(enum.Enum):
-    """How a checkpoint is run: LETVIC (LET-VIC / LET-V, ``track_dataset``), POINTPILLARS (+ AB3DMOT),
-    or LETVIC_AB3DMOT (a LET-VIC checkpoint's own per-frame detections tracked by AB3DMOT:
-    :class:`letvic.baselines.letvic_detector.LETVICDetector` through ``detect_and_track``)."""
+    """How a checkpoint is run: LETVIC (LET-VIC / LET-V, ``track_dataset``), POINTPILLARS, FFNET or
+    V2VNET (+ AB3DMOT), or LETVIC_AB3DMOT (a LET-VIC checkpoint's own per-frame detections tracked by
+    AB3DMOT: :class:`letvic.baselines.letvic_detector.LETVICDetector` through ``detect_and_track``)."""
 
     LETVIC = "letvic"
     POINTPILLARS = "pointpillars"
     LETVIC_AB3DMOT = "letvic_ab3dmot"
+    FFNET = "ffnet"
+    V2VNET = "v2vnet"
 
     @property
     def tracked_by_ab3dmot(self) -> bool:
         """True when the model's per-frame detections are tracked by AB3DMOT
         (:func:`letvic.baselines.pipeline.detect_and_track`), not by the model itself."""
-        return self in (ModelKind.POINTPILLARS, ModelKind.LETVIC_AB3DMOT)
+        return self is not ModelKind.LETVIC
 
 
 class DataKind(enum.Enum):
@@ -80,7 +82,8 @@ class ModelEntry:
         suite: the suite whose table it belongs to.
         checkpoint: the shipped weights (``src/letvic/assets/models/<train_name>.safetensors``).
         train_preset: the preset ``--train`` trains it from (``TrainConfig.for_preset``, or
-            ``TrainConfig.for_pointpillars`` with ``fusion`` for PointPillars).
+            ``TrainConfig.for_pointpillars`` with ``fusion`` for PointPillars, ``for_ffnet`` (stage 1) /
+            ``for_v2vnet`` for FFNet / V2VNet).
         train_overrides: ``--set`` overrides on top of the preset ("model.use_infrastructure=false").
         train_data: the dataset whose train split it is trained on.
         fusion: PointPillars fusion mode ("vehicle", "early", "intermediate", "late"); "" for LET-VIC.
@@ -119,6 +122,10 @@ class ModelEntry:
         overrides = list(self.train_overrides) + list(extra_overrides)
         if self.kind is ModelKind.POINTPILLARS:
             cfg = TrainConfig.for_pointpillars(self.train_preset, self.fusion, overrides)
+        elif self.kind is ModelKind.FFNET:  # stage 1 only (docs/baselines.md gives the two-stage recipe)
+            cfg = TrainConfig.for_ffnet(self.train_preset, "fusion", overrides)
+        elif self.kind is ModelKind.V2VNET:
+            cfg = TrainConfig.for_v2vnet(self.train_preset, overrides)
         else:
             cfg = TrainConfig.for_preset(self.train_preset, overrides)
         return replace(cfg, time_budget_s=float(time_budget_s), threads=int(threads), device=device)

@@ -20,7 +20,11 @@
   same bytes; its parameters and MACs are LET-VIC's too, AB3DMOT has no weights and is not counted in
   MACs, only in ms per frame); LET-V and PointPillars (vehicle): 0; early fusion:
   the raw points; intermediate fusion: the infrastructure's finest trunk level (what the detector
-  warps and fuses); late fusion: the infrastructure side's decoded boxes x 9 values. The raw
+  warps and fuses); late fusion: the infrastructure side's decoded boxes x 9 values; FFNet and
+  V2VNet: the length of the serialised message their detector fused (``last_message.to_bytes()``,
+  tensors at float32 / float16, header and timestamps included; mean over the frames that had one):
+  FFNet's latent map + latent flow, V2VNet's infrastructure node state. MACs of these two: torch's
+  FLOP counter around one ``detect`` of the second frame (so FFNet's flow generator is counted). The raw
   infrastructure point cloud (N x 4 float32) is the reference.
 """
 
@@ -266,6 +270,34 @@ def _pointpillars_cost(entry: ModelEntry, detector, frames: list, row: CostRow) 
             row.sent_bytes_fp32, row.sent_bytes_fp16, row.what_is_sent = 0.0, 0.0, "nothing (vehicle only)"
 
 
+def _fused_cost(detector, frames: list, row: CostRow) -> None:
+    """MACs and serialised message bytes of an FFNet / V2VNet detector (see the module docstring)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    detector.eval()
+    detector.reset()
+    fp32, fp16, what = [], [], ""
+    with torch.no_grad():
+        for i, frame in enumerate(frames):
+            if i == min(1, len(frames) - 1):
+                counter = FlopCounterMode(display=False)
+                with counter:
+                    detector.detect(frame)
+                row.macs = int(counter.get_total_flops() // 2)
+            else:
+                detector.detect(frame)
+            message = detector.last_message
+            if message is not None:
+                fp32.append(len(message.to_bytes(torch.float32)))
+                fp16.append(len(message.to_bytes(torch.float16)))
+                what = message.summary
+    detector.reset()
+    row.sent_bytes_fp32 = sum(fp32) / len(fp32) if fp32 else 0.0
+    row.sent_bytes_fp16 = sum(fp16) / len(fp16) if fp16 else 0.0
+    row.what_is_sent = f"{what}, serialised" if what else "nothing (no infrastructure sweep in the frames)"
+
+
 def parse_cost_row(obj) -> CostRow:
     """A :class:`CostRow` from a ``cost.json`` this stage wrote: its fields and no others, names and
     descriptions strings, counts non-negative integers, sizes and times finite numbers >= 0 (any may be
@@ -309,6 +341,8 @@ def cost_stage(entry: ModelEntry, checkpoint: Path, checkpoint_sha256: str, get_
         / max(1, sum(f.infrastructure is not None for f in sample))
     if entry.kind is ModelKind.POINTPILLARS:
         _pointpillars_cost(entry, model, sample, row)
+    elif entry.kind in (ModelKind.FFNET, ModelKind.V2VNET):
+        _fused_cost(model, sample, row)
     elif entry.kind is ModelKind.LETVIC_AB3DMOT:
         _letvic_cost(model.model, sample, row)  # the wrapped LET-VIC: its MACs and what it is sent
     else:

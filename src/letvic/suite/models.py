@@ -5,7 +5,8 @@ Checkpoints are ``<assets>/<name>.safetensors`` with ``name`` = ``<model>_<prese
 - latency suite (Table I): ``letvic_small``, ``letv_small``, ``pointpillars_small_{vehicle,early,
   intermediate,late}`` (PointPillars + AB3DMOT per fusion mode), and the diagnostic row
   ``letvic_small_ab3dmot`` ("LET-VIC detections + AB3DMOT": ``letvic_small``'s checkpoint, its own
-  detections tracked by AB3DMOT - no checkpoint of its own, ``ModelEntry.weights_of``);
+  detections tracked by AB3DMOT - no checkpoint of its own, ``ModelEntry.weights_of``), ``ffnet_small``
+  and ``v2vnet_small`` (FFNet + AB3DMOT, V2VNet + AB3DMOT: the paper's other two baselines);
 - CEC suite (Table III): ``letvic_small_cec_{none,global,per_query,predicted}`` (``model.encoder.cec``);
 - sparse suite (Table II): ``letvic_small_sparse``, ``letv_small_sparse``, trained on the ``sparse``
   preset's train split (the paper trains separately on V2X-Sim).
@@ -42,6 +43,10 @@ def model_entries(preset: str = "small", assets: Path = ASSETS) -> list[ModelEnt
                                   ckpt(name), preset, fusion=mode))
     entries.append(ModelEntry(f"letvic_{preset}_ab3dmot", LETVIC_AB3DMOT_DISPLAY, ModelKind.LETVIC_AB3DMOT,
                               Suite.LATENCY, ckpt(f"letvic_{preset}"), preset, weights_of=f"letvic_{preset}"))
+    entries += [ModelEntry(f"ffnet_{preset}", "FFNet + AB3DMOT", ModelKind.FFNET, Suite.LATENCY,
+                           ckpt(f"ffnet_{preset}"), preset),
+                ModelEntry(f"v2vnet_{preset}", "V2VNet + AB3DMOT", ModelKind.V2VNET, Suite.LATENCY,
+                           ckpt(f"v2vnet_{preset}"), preset)]
     for mode in CEC_MODES:
         name = f"letvic_{preset}_cec_{mode}"
         entries.append(ModelEntry(name, f"LET-VIC (CEC {mode})", ModelKind.LETVIC, Suite.CEC, ckpt(name), preset,

@@ -4,7 +4,7 @@ against the paper's, cost, checkpoints.
 Rows without metrics keep their place and say why ("not available (run with --train)"). Table I's
 diagnostic row "LET-VIC detections + AB3DMOT" (LET-VIC's detections, AB3DMOT's association) gets a
 note under the table and its own margin against LET-VIC; it is not a tracking-by-detection baseline
-(the "best tracking-by-detection" margin takes the PointPillars rows only). In the CEC
+(the "best tracking-by-detection" margin takes the PointPillars, FFNet and V2VNet rows). In the CEC
 table, "recovered" is :func:`letvic.suite.rows.recovered_share` with ``none`` = the CEC-none model on
 the data with calibration error and ``upper`` = the same model on the same scenes without error, at
 the same latency.
@@ -155,9 +155,14 @@ def _pair(ours: Margin | None, reported: Margin | None, name: str, digits: int) 
     return f"{cell(ours)} / {cell(reported)}"
 
 
+#: display-name prefixes of the paper's tracking-by-detection baselines (its "best" margin is over them)
+TBD_BASELINES = ("PointPillars", "FFNet", "V2VNet")
+
+
 def margin_table(rows: list[ResultRow], latencies: Sequence[int]) -> list[str]:
     """The paper's comparisons at each latency, ours beside the paper's (:mod:`letvic.suite.paper`):
-    LET-VIC - LET-V, LET-VIC - the best PointPillars + AB3DMOT row (per metric), LET-VIC - LET-VIC
+    LET-VIC - LET-V, LET-VIC - the best tracking-by-detection row (PointPillars, FFNet, V2VNet + AB3DMOT;
+    per metric), LET-VIC - LET-VIC
     detections + AB3DMOT (ours only: the paper has no such row), CEC global - none, and the sparse
     suite's LET-VIC - LET-V. Rows are found by suite and display name; missing ones give "-"."""
     def at(suite, display, dataset, ms):
@@ -170,7 +175,7 @@ def margin_table(rows: list[ResultRow], latencies: Sequence[int]) -> list[str]:
         ("LET-VIC - best tracking-by-detection", paper.LETVIC_OVER_BEST_TBD,
          lambda ms: margin(at("latency", "LET-VIC", "main", ms), best_of(
              [r for r in rows if r.suite == "latency" and r.dataset == "main" and r.latency_ms == ms
-              and r.display.startswith("PointPillars")]))),
+              and r.display.startswith(TBD_BASELINES)]))),
         # not in the paper: its association against AB3DMOT's on the same detections (mAP margin 0)
         (f"LET-VIC - {LETVIC_AB3DMOT_DISPLAY}", {},
          lambda ms: margin(at("latency", "LET-VIC", "main", ms), at("latency", LETVIC_AB3DMOT_DISPLAY, "main", ms))),

@@ -59,12 +59,16 @@ def track_folder(out: Path, dataset: SuiteDataset, entry: ModelEntry, latency_ms
 
 
 def load_runner(entry: ModelEntry, path: Path, device) -> object:
-    """The model behind a checkpoint: a LETVIC, a PointPillars detector, or (``LETVIC_AB3DMOT``) a
+    """The model behind a checkpoint: a LETVIC, a PointPillars / FFNet / V2VNet detector, or (``LETVIC_AB3DMOT``) a
     LETVIC wrapped as a per-frame detector (:class:`~letvic.baselines.letvic_detector.LETVICDetector`)."""
     if entry.kind is ModelKind.POINTPILLARS:
         from letvic.baselines.pipeline import load_detector
 
         return load_detector(path, device)
+    if entry.kind in (ModelKind.FFNET, ModelKind.V2VNET):
+        from letvic.baselines.pipeline import load_frame_detector
+
+        return load_frame_detector(path, device)
     from letvic.engine.trainer import load_model
 
     if entry.kind is ModelKind.LETVIC_AB3DMOT:

@@ -81,6 +81,26 @@ def _label_tensors(labels: ObjectLabels, classes: tuple[str, ...], grid: BEVGrid
     return boxes_to_tensor(sel.boxes, device), idx.reshape(-1)
 
 
+def decode_head(side: SideOutput, cfg: PointPillarsConfig) -> Detections:
+    """Scored, NMS-filtered detections of one side's head outputs (batch of one), in that side's LiDAR
+    frame: scores >= ``cfg.score_threshold``, the best ``cfg.nms_pre`` anchors decoded, the heading put
+    into the predicted half-turn, rotated NMS per class at ``cfg.nms_iou``, at most ``cfg.max_boxes``.
+    Shared by every anchor-head detector of ``letvic.baselines`` (PointPillars, FFNet, V2VNet)."""
+    scores = torch.sigmoid(side.head.cls_logits[0].detach().float())
+    cand = torch.nonzero(scores >= cfg.score_threshold).squeeze(1)
+    cand = cand[torch.argsort(scores[cand], descending=True)[: cfg.nms_pre]]
+    anchors = side.anchors.boxes[cand]
+    boxes = decode(side.head.box_deltas[0, cand].detach().float(), anchors)
+    direction = side.head.dir_logits[0, cand].detach().argmax(-1)
+    yaw = apply_direction(boxes[:, 6], direction, cfg.loss.dir_offset)
+    b = torch.cat([boxes[:, :6], yaw[:, None]], 1).double().cpu().numpy()
+    s = scores[cand].double().cpu().numpy()
+    labels = side.anchors.labels[cand].cpu().numpy()
+    keep = multiclass_nms(b[:, [0, 1, 3, 4, 6]], s, labels, cfg.nms_iou)[: cfg.max_boxes]
+    boxes3d = Boxes3D(b[keep, :3], b[keep, 3:6], b[keep, 6], frame=side.role.lidar_frame)
+    return Detections.from_class_indices(boxes3d, labels[keep], s[keep], cfg.classes)
+
+
 class PointPillars(nn.Module):
     """PointPillars with cooperative fusion (see the module docstring).
 
@@ -209,20 +229,7 @@ class PointPillars(nn.Module):
 
     def decode_side(self, side: SideOutput) -> Detections:
         """Scored, NMS-filtered detections of one side, in that side's LiDAR frame."""
-        cfg = self.cfg
-        scores = torch.sigmoid(side.head.cls_logits[0].detach().float())
-        cand = torch.nonzero(scores >= cfg.score_threshold).squeeze(1)
-        cand = cand[torch.argsort(scores[cand], descending=True)[: cfg.nms_pre]]
-        anchors = side.anchors.boxes[cand]
-        boxes = decode(side.head.box_deltas[0, cand].detach().float(), anchors)
-        direction = side.head.dir_logits[0, cand].detach().argmax(-1)
-        yaw = apply_direction(boxes[:, 6], direction, cfg.loss.dir_offset)
-        b = torch.cat([boxes[:, :6], yaw[:, None]], 1).double().cpu().numpy()
-        s = scores[cand].double().cpu().numpy()
-        labels = side.anchors.labels[cand].cpu().numpy()
-        keep = multiclass_nms(b[:, [0, 1, 3, 4, 6]], s, labels, cfg.nms_iou)[: cfg.max_boxes]
-        boxes3d = Boxes3D(b[keep, :3], b[keep, 3:6], b[keep, 6], frame=side.role.lidar_frame)
-        return Detections.from_class_indices(boxes3d, labels[keep], s[keep], cfg.classes)
+        return decode_head(side, self.cfg)
 
     def reset(self) -> None:
         """Start of a sequence (:class:`letvic.baselines.pipeline.FrameDetector`): nothing to reset, a
