@@ -5,7 +5,7 @@ send for an infrastructure sweep (``len()`` of the serialised, signed message, :
 Inference settings (quantisation, sparsity threshold, zstandard level, and the sent levels of a codec without
 a bottleneck) may change on any checkpoint; a learned bottleneck only comes from training
 (``letvic train --set model.message.bottleneck_channels=K``): a setting that needs other codec weights than the
-checkpoint's is a ConfigError.
+checkpoint's is a ConfigError; ``none`` runs any checkpoint without its codec.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def with_message(model: LETVIC, preset: str | None, overrides: list[str]) -> LET
     if new.enabled and not model.cfg.use_infrastructure:
         raise ConfigError("a LET-V model (use_infrastructure false) sends no message: it has no codec to set")
     trained = old.bottleneck_channels > 0
-    if (trained or new.bottleneck_channels) and not new.same_weights(old):
+    if new.enabled and (trained or new.bottleneck_channels) and not new.same_weights(old):
         raise ConfigError(
             f"message settings: levels {list(new.levels)} / bottleneck_channels {new.bottleneck_channels} need codec "
             f"weights this checkpoint does not have (it has levels {list(old.levels)} / bottleneck_channels "
