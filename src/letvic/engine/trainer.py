@@ -229,6 +229,8 @@ class ClipForward(nn.Module):
         rate = None if codec is None else codec.rate()
         if rate is not None:  # the codec's confidence rate term (MessageConfig.rate_weight)
             total = total + codec.cfg.rate_weight * rate
+        if codec is not None and not total.requires_grad:  # no frame used the codec (no infrastructure sweep)
+            total = total + sum(p.sum() for p in codec.parameters()) * 0.0  # with train_only_message: a zero step
         stats = {"loss_cls": float(loss.cls.sum().detach()), "loss_box": float(loss.box.sum().detach()),
                  "loss_heatmap": loss.heatmap, "loss_offset": loss.offset,
                  "num_gt": float(sum(f.num_gt for f in loss.frames))}
