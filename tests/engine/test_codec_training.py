@@ -95,3 +95,21 @@ def test_track_with_a_message_preset_and_bytes(base, tmp_path, capsys):
                    "--no-progress", *bad])
         err = capsys.readouterr().err
         assert rc != 0 and match in err and "Traceback" not in err, (bad, err)
+
+
+def test_a_clip_without_infrastructure_takes_a_zero_step(base):
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from letvic.data.formats import open_dataset
+    from letvic.engine.trainer import ClipForward, set_train_mode
+
+    cfg = TrainConfig.for_preset("tiny", FAST + CODEC + ["train_only_message=true"])
+    model = LETVIC(cfg.model)
+    set_train_mode(model, cfg)
+    frame = open_dataset(FIXTURE, split="train")[1]
+    clip = SimpleNamespace(frames=[replace(frame, infrastructure=None, T_veh_from_inf=None)])
+    loss, _ = ClipForward(model)(clip)
+    assert loss.requires_grad and torch.isfinite(loss)
+    loss.backward()
+    assert all(p.grad is not None and not p.grad.any() for p in model.message.parameters())
