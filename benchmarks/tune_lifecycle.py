@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refresh-min", help="refresh_min_m values (metres)")
     p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
     p.add_argument("--refresh-class", help="refresh_class values: 0 (off), 1 (on)")
+    p.add_argument("--refresh-min-score", help="refresh_min_score values (0: miss_score)")
     p.add_argument("--velocity-gain", help="velocity_gain values in [0, 1] (0: the head's velocity)")
     p.add_argument("--coasting-report", help="coasting_report_score values (0: off)")
     p.add_argument("--threads", type=int, default=1)
@@ -53,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
                               "refresh_radius": _values(args.refresh), "refresh_min_m": _values(args.refresh_min),
                               "refresh_score": _values(args.refresh_score),
                               "refresh_class": _values(args.refresh_class),
+                              "refresh_min_score": _values(args.refresh_min_score),
                               "velocity_gain": _values(args.velocity_gain),
                               "coasting_report_score": _values(args.coasting_report)}.items()
             if v is not None}

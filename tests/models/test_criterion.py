@@ -181,3 +181,30 @@ def test_intermediate_tracked_positives_give_tracked_objects_to_detect_queries_b
     off.identity_of("a")
     torch.testing.assert_close(on, loss.cls)
     assert not torch.allclose(off.assign(c, gt).loss.cls, on)
+
+
+def test_last_layer_tracked_positives_share_tracked_objects_in_the_last_layer_but_not_the_identities():
+    from dataclasses import replace
+
+    gt = _gt([[10, 0, 0], [-10, 5, 0]], ["a", "b"])
+
+    def run(**flags):
+        m = ClipMatcher(replace(LossConfig(), **flags), K)
+        ida = m.identity_of("a")
+        c = _cands([[10, 0, 0], [10.2, 0, 0], [-10, 5, 0]], [True, False, False], [ida, -1, -1],
+                   logit_true=[0, 1, 2], layers=3)
+        return m.assign(c, gt), ida
+
+    plain, ida = run()
+    last, _ = run(last_layer_tracked_positives=True)
+    both, _ = run(last_layer_tracked_positives=True, intermediate_tracked_positives=True)
+    inter, _ = run(intermediate_tracked_positives=True)
+    # the detect query on the tracked "a" (logit 4) is a positive in the last layer: its loss falls there ...
+    assert float(last.loss.cls[2]) < float(plain.loss.cls[2]) - 0.1
+    # ... and only there without the intermediate flag; with both flags every layer shares the object
+    torch.testing.assert_close(last.loss.cls[:2], plain.loss.cls[:2])
+    torch.testing.assert_close(both.loss.cls[:2], inter.loss.cls[:2])
+    torch.testing.assert_close(both.loss.cls[2], last.loss.cls[2])
+    # identities still come from the exclusive assignment: the detect query on "a" is not born
+    for out in (plain, last, both):
+        assert out.ids.tolist() == [ida, -1, out.ids.tolist()[2]] and out.keep.tolist() == [True, False, True]

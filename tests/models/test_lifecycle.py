@@ -249,3 +249,19 @@ def test_a_gain_outside_zero_one_is_refused_at_inference():
 
     with pytest.raises(ConfigError, match=r"--set tracking.velocity_gain: expected a value in \[0, 1\]"):
         check_tracking_range("--set tracking.velocity_gain", "velocity_gain", 1.5)
+
+
+def test_refresh_min_score_lets_a_detection_below_the_miss_score_refresh_instead_of_being_born():
+    # track 7 at x=0; a detect query on its object at x=1.0 m scoring 0.32: >= birth 0.3, < miss 0.35
+    def cands():
+        c = _cands([0.5, 0.32], [True, False], [7, -1], [0, 0])
+        c.boxes = _car_boxes([0.0, 1.0])
+        return c
+
+    base = dict(birth_score=0.3, miss_score=0.35, refresh_radius=0.5)
+    old = Lifecycle(TrackingConfig(**base)).assign(cands())
+    assert old.box_from.tolist() == [0, 1] and old.ids.tolist() == [7, 10]  # a second identity is born
+    new = Lifecycle(TrackingConfig(**base, refresh_min_score=0.3)).assign(cands())
+    assert new.box_from.tolist() == [1, 1] and new.ids.tolist() == [7, -1] and new.keep.tolist() == [True, False]
+    with_min = Lifecycle(TrackingConfig(**base, refresh_min_score=0.33)).assign(cands())
+    assert with_min.box_from.tolist() == [0, 1]  # the threshold is the option's, not the birth score

@@ -25,7 +25,7 @@ from letvic.overrides import to_dict
 
 #: the lifecycle fields a search may vary
 SEARCHABLE = ("birth_score", "report_score", "miss_score", "max_misses", "refresh_radius", "refresh_min_m",
-              "refresh_score", "refresh_class", "velocity_gain",
+              "refresh_score", "refresh_class", "refresh_min_score", "velocity_gain",
               "coasting_report_score")
 
 

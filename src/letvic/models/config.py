@@ -242,6 +242,9 @@ class LossConfig:
 
     ``intermediate_tracked_positives``: in the decoder layers before the last, objects held by track
     queries are also targets of detect queries (CO-MOT; :mod:`letvic.models.criterion`; off as released).
+    ``last_layer_tracked_positives``: the same in the last layer too, for the loss only (identities still
+    come from the exclusive assignment): the detect queries keep detecting tracked objects, which the
+    inference refresh (``TrackingConfig.refresh_radius``) relies on (off as released).
     """
 
     focal_gamma: float = 2.0
@@ -257,6 +260,7 @@ class LossConfig:
     match_iou_cost: float = 0.0
     iou_weight: float = 0.0
     intermediate_tracked_positives: bool = False
+    last_layer_tracked_positives: bool = False
 
 
 @dataclass(frozen=True)

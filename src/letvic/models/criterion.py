@@ -19,7 +19,10 @@ Per frame:
 5. With ``LossConfig.intermediate_tracked_positives`` (CO-MOT's coopetition), the decoder layers
    before the last also give each tracked object to a detect query (Hungarian among the detect queries
    the exclusive assignment left as background), so detect queries learn from every object; the last
-   layer's exclusive assignment alone decides identities and keeps duplicates down.
+   layer's exclusive assignment alone decides identities and keeps duplicates down. With
+   ``LossConfig.last_layer_tracked_positives`` the last layer's loss takes the same targets (the
+   identities still come from the exclusive assignment): the detect queries keep re-detecting tracked
+   objects, as the inference refresh expects of them, instead of learning to fall silent on them.
 6. Optional location terms (``LossConfig.match_iou_cost``, ``iou_weight``; 0 as released): the
    bird's-eye-view GIoU of :mod:`letvic.models.giou` in the matching cost and as a loss per layer.
 
@@ -179,10 +182,11 @@ class ClipMatcher:
         return target
 
     def intermediate_targets(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> Tensor:
-        """(N,) targets of the decoder layers before the last with ``LossConfig.intermediate_tracked_positives``:
-        ``target``, plus the GT objects that track queries hold Hungarian-matched to the detect queries
-        ``target`` leaves as background (CO-MOT's coopetition: tracked objects are positives for detect
-        queries too, except in the last layer, whose exclusive assignment decides identities)."""
+        """(N,) loss targets with tracked objects shared (``LossConfig.intermediate_tracked_positives``: the
+        layers before the last; ``last_layer_tracked_positives``: the last): ``target``, plus the GT objects
+        that track queries hold Hungarian-matched to the detect queries ``target`` leaves as background
+        (CO-MOT's coopetition: tracked objects are positives for detect queries too; the exclusive
+        ``target`` alone decides identities)."""
         out = target.clone()
         held = sorted(set(target[candidates.is_track & (target >= 0)].tolist()))
         free_q = ((~candidates.is_track) & (target < 0)).nonzero().flatten()
@@ -268,10 +272,13 @@ class ClipMatcher:
             raise ValueError("ClipMatcher needs the frame's ground truth (prepare inputs with with_gt=True)")
         gt_ids = [self.identity_of(t) for t in gt.track_ids]
         target = self.match(candidates, gt, gt_ids)
-        intermediate = None
-        if self.cfg.intermediate_tracked_positives and bool(candidates.is_track.any()):
-            intermediate = self.intermediate_targets(candidates, gt, target)
-        loss = self.frame_loss(candidates, gt, target, intermediate)
+        intermediate, last = None, target
+        cfg = self.cfg
+        if (cfg.intermediate_tracked_positives or cfg.last_layer_tracked_positives) and bool(candidates.is_track.any()):
+            shared = self.intermediate_targets(candidates, gt, target)
+            intermediate = shared if cfg.intermediate_tracked_positives else target
+            last = shared if cfg.last_layer_tracked_positives else target
+        loss = self.frame_loss(candidates, gt, last, intermediate)
         self.frames.append(loss)
         matched = target >= 0
         ids = torch.full_like(target, -1)

@@ -73,7 +73,7 @@ class Lifecycle:
         if cfg.refresh_radius > 0:
             # with refresh_score a refreshed track cannot miss, so every track may take a detection
             box_from = refresh_sources(candidates, is_track if cfg.refresh_score else alive_track,
-                                       cfg.refresh_radius, cfg.miss_score, cfg.refresh_min_m,
+                                       cfg.refresh_radius, cfg.refresh_min_score or cfg.miss_score, cfg.refresh_min_m,
                                        any_class=cfg.refresh_class)
             refreshed = box_from != torch.arange(len(box_from), device=box_from.device)
             born[box_from[refreshed]] = False
