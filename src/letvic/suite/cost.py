@@ -22,7 +22,8 @@
   the raw points; intermediate fusion: the infrastructure's finest trunk level (what the detector
   warps and fuses); late fusion: the infrastructure side's decoded boxes x 9 values; FFNet and
   V2VNet: the length of the serialised message their detector fused (``last_message.to_bytes()``,
-  tensors at float32 / float16, header and timestamps included; mean over the frames that had one):
+  tensors at float32 / float16, header and timestamps included; mean over the frames after the first
+  that had one - FFNet's first frame has no earlier sweep, so no flow):
   FFNet's latent map + latent flow, V2VNet's infrastructure node state. MACs of these two: torch's
   FLOP counter around one ``detect`` of the second frame (so FFNet's flow generator is counted). The raw
   infrastructure point cloud (N x 4 float32) is the reference.
@@ -288,7 +289,7 @@ def _fused_cost(detector, frames: list, row: CostRow) -> None:
             else:
                 detector.detect(frame)
             message = detector.last_message
-            if message is not None:
+            if message is not None and (i > 0 or len(frames) == 1):  # the first frame is the warm-up, as for the time
                 fp32.append(len(message.to_bytes(torch.float32)))
                 fp16.append(len(message.to_bytes(torch.float16)))
                 what = message.summary

@@ -9,7 +9,8 @@ Checkpoints are ``<assets>/<name>.safetensors`` with ``name`` = ``<model>_<prese
   and ``v2vnet_small`` (FFNet + AB3DMOT, V2VNet + AB3DMOT: the paper's other two baselines);
 - CEC suite (Table III): ``letvic_small_cec_{none,global,per_query,predicted}`` (``model.encoder.cec``);
 - sparse suite (Table II): ``letvic_small_sparse``, ``letv_small_sparse``, trained on the ``sparse``
-  preset's train split (the paper trains separately on V2X-Sim).
+  preset's train split (the paper trains separately on V2X-Sim). The paper's Table II has
+  LET-V and LET-VIC only, so the tracking-by-detection baselines have no sparse rows.
 """
 
 from __future__ import annotations

@@ -20,7 +20,6 @@ BatchNorm statistics fixed) and learns the flow generator alone, self-supervised
 
 from __future__ import annotations
 
-import torch
 from torch import Tensor
 
 from letvic.baselines.ffnet.compressor import MapCompressor
