@@ -3,6 +3,7 @@
 - :mod:`letvic.runtime.split`: the model cut at its message boundary (roadside features, vehicle inputs);
 - :mod:`letvic.runtime.tracker`: the vehicle half over a stream of sweeps (state per sequence, results entries);
 - :mod:`letvic.runtime.message`: the versioned, signed binary message and its strict parser;
+- :mod:`letvic.runtime.codec_payload`: the payload of a version-2 (message codec) message and its zstandard stage;
 - :mod:`letvic.runtime.keys`: Ed25519 key pairs (``letvic keys``) and key ids;
 - :mod:`letvic.runtime.guard`: what the vehicle accepts (trusted keys, replay and time windows), counted by reason;
 - :mod:`letvic.runtime.transport`: eclipse-zenoh sessions, publisher and subscriber;

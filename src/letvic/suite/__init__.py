@@ -12,5 +12,6 @@ Modules, one idea each:
 - :mod:`~letvic.suite.rows`: result / cost row dataclasses and the table arithmetic (recovered share).
 - :mod:`~letvic.suite.cost`: parameters, MACs, ms per frame, peak memory, bytes sent per frame.
 - :mod:`~letvic.suite.plots`, :mod:`~letvic.suite.visual`, :mod:`~letvic.suite.tables`: the outputs.
+- :mod:`~letvic.suite.bandwidth`: the message codec's bandwidth table (``--bandwidth``).
 - :mod:`~letvic.suite.runner`: ``run_benchmark(cfg)``, the whole suite.
 """
