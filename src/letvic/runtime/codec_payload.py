@@ -25,7 +25,8 @@ from letvic.models.codec_config import Quantisation
 from letvic.models.codec_quantise import Quantised
 
 #: the payload number type of each quantisation (little-endian), and its header code
-DTYPES = {Quantisation.FLOAT32: np.dtype("<f4"), Quantisation.FLOAT16: np.dtype("<f2"), Quantisation.INT8: np.dtype("i1")}
+DTYPES = {Quantisation.FLOAT32: np.dtype("<f4"), Quantisation.FLOAT16: np.dtype("<f2"),
+          Quantisation.INT8: np.dtype("i1")}
 QUANTISATION_CODES = {Quantisation.FLOAT16: 1, Quantisation.FLOAT32: 2, Quantisation.INT8: 3}
 _SCALE = np.dtype("<f4")
 

@@ -8,8 +8,8 @@ the codec checkpoints ``letvic_small_codec_k{4,8,16}`` (a learned k-channel bott
 :func:`~letvic.engine.inference.track_dataset` while a :class:`~letvic.engine.message_settings.MessageMeter`
 serialises the message of every infrastructure sweep; ``bytes_per_frame`` is the median of those ``len()``.
 PointPillars late fusion (boxes) and early fusion (points), and FFNet (issue 19) when the run has it, come from
-the same run's latency rows and cost rows (their bytes: the cost stage's float32 figure). Tracking and evaluation are cached like the other stages
-(keys: checkpoint sha256, codec settings, data, split, latency).
+the same run's latency rows and cost rows (their bytes: the cost stage's float32 figure). Tracking and
+evaluation are cached like the other stages (keys: checkpoint sha256, codec settings, data, split, latency).
 """
 
 from __future__ import annotations
