@@ -21,9 +21,9 @@ class ChannelBottleneck(nn.Module):
         self.encoders = nn.ModuleList(nn.Conv2d(channels, code_channels, 1) for _ in range(levels))
         self.decoders = nn.ModuleList(nn.Conv2d(code_channels, channels, 1) for _ in range(levels))
         self.confidence = nn.ModuleList(nn.Conv2d(channels, 1, 1) for _ in range(levels))
-        for head in self.confidence:  # start with every cell confident (sigmoid(3) = 0.95)
-            nn.init.zeros_(head.weight)
-            nn.init.constant_(head.bias, 3.0)
+        for head in self.confidence:  # start with every cell at sigmoid(0.5) = 0.62: above the presets' thresholds,
+            nn.init.zeros_(head.weight)  # near enough for a short fine-tune to move cells below them
+            nn.init.constant_(head.bias, 0.5)
 
     def encode(self, i: int, x: Tensor) -> Tensor:
         """The i-th sent level's map (1, C, H, W) -> its code (1, k, H, W)."""

@@ -4,7 +4,8 @@ settings at 0 and 300 ms (``letvic benchmark --bandwidth``).
 Each setting is a checkpoint and a codec preset (:data:`~letvic.models.codec_config.MESSAGE_PRESETS`): the
 shipped ``letvic_small`` uncompressed (``none``: a version-1 float32 message), with float16 or int8 values, and
 the codec checkpoints ``letvic_small_codec_k{4,8,16}`` (a learned k-channel bottleneck, int8, zstandard;
-``k8`` also at two sparsity thresholds). A setting is tracked on the suite's main dataset with
+and ``letvic_small_codec_sparse``, a k = 8 codec fine-tuned with its cells gated at confidence 0.5, at two
+sparsity thresholds). A setting is tracked on the suite's main dataset with
 :func:`~letvic.engine.inference.track_dataset` while a :class:`~letvic.engine.message_settings.MessageMeter`
 serialises the message of every infrastructure sweep; ``bytes_per_frame`` is the median of those ``len()``.
 PointPillars late fusion (boxes) and early fusion (points), and FFNet (issue 19) when the run has it, come from
@@ -46,8 +47,9 @@ class BandwidthSetting:
 def bandwidth_settings() -> list[BandwidthSetting]:
     """The settings of the table, in the order they run (the table lists them by size)."""
     base, k8 = "letvic_small.safetensors", "letvic_small_codec.safetensors"
-    return [BandwidthSetting("none", base), BandwidthSetting("k8", k8), BandwidthSetting("k8_sparse30", k8),
-            BandwidthSetting("k8_sparse50", k8), BandwidthSetting("float16", base), BandwidthSetting("int8", base),
+    sparse = "letvic_small_codec_sparse.safetensors"
+    return [BandwidthSetting("none", base), BandwidthSetting("k8", k8), BandwidthSetting("k8_sparse30", sparse),
+            BandwidthSetting("k8_sparse50", sparse), BandwidthSetting("float16", base), BandwidthSetting("int8", base),
             BandwidthSetting("k16", "letvic_small_codec_k16.safetensors"),
             BandwidthSetting("k4", "letvic_small_codec_k4.safetensors")]
 
