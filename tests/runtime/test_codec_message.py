@@ -113,6 +113,11 @@ def test_version_1_still_reads_and_a_codec_message_needs_the_codec():
         m.features(codec=other)
     with pytest.raises(ValueError, match="version-2"):
         m.levels()
+    same_id = codec(bottleneck_channels=2, levels=(0, 1))  # a trusted sender's layout the codec does not have
+    same_id.codec_id = c.codec_id
+    with pytest.raises(MessageRejected, match="code channels") as info:
+        m.features(codec=same_id)
+    assert info.value.reason is Rejection.INCOMPATIBLE
 
 
 def test_guard_refuses_another_codec():

@@ -191,6 +191,10 @@ class Message:
             if codec is None or codec.codec_id() != h.codec_id:
                 raise MessageRejected(Rejection.INCOMPATIBLE, f"codec id {h.codec_id.hex()}, this vehicle's model "
                                       f"has {'no codec' if codec is None else codec.codec_id().hex()}")
+            if (h.sent_levels, h.channels, len(h.level_shapes)) != (codec.sent, codec.code_channels, codec.num_levels):
+                raise MessageRejected(Rejection.INCOMPATIBLE, f"levels {h.sent_levels} of {len(h.level_shapes)} with "
+                                      f"{h.channels} code channels; the codec sends {codec.sent} of "
+                                      f"{codec.num_levels} with {codec.code_channels}")
             levels = codec.decode(self.coded, list(h.level_shapes), device)
         else:
             levels = [torch.from_numpy(lv.astype(lv.dtype.newbyteorder("="), copy=True))[None].to(device)
