@@ -34,8 +34,9 @@ source "$(dirname "${BASH_SOURCE[0]}")/train_run.sh"
 # heatmap and decoder on the fine map, sub-cell offsets, cell-unit refinement (round 3)
 MODEL_KEYS=(--set model.decoder.fine_bev=true --set model.decoder.heatmap_offset=true
             --set model.decoder.refinement=cells)
-# the tracking stage's label assignment: tracked objects are detect-query positives before the last layer
-TRACK_KEYS=(--set model.loss.intermediate_tracked_positives=true)
+# the tracking stage's label assignment: tracked objects are detect-query positives in every decoder layer
+# (round 10: the last layer for the loss only; identities follow the exclusive assignment)
+TRACK_KEYS=(--set model.loss.intermediate_tracked_positives=true --set model.loss.last_layer_tracked_positives=true)
 
 for model in "$@"; do
     case "$model" in

@@ -52,6 +52,7 @@ def test_both_models_get_the_same_two_stages(env):
     for key in ("fine_bev=true", "heatmap_offset=true", "refinement=cells"):  # the same model in both stages
         assert key in det and key in trk
     assert "intermediate_tracked_positives=true" in trk and "intermediate_tracked_positives" not in det
+    assert "last_layer_tracked_positives=true" in trk and "last_layer_tracked_positives" not in det
     # LET-V: the same commands but for the vehicle-only switch and the run names
     assert v_det.replace("letv_small", "letvic_small").replace(" --set model.use_infrastructure=false", "") == det
     assert v_trk.replace("letv_small", "letvic_small").replace(" --set model.use_infrastructure=false", "") == trk

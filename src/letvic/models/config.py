@@ -339,11 +339,13 @@ def small() -> ModelConfig:
         # the localisation options of issue 17's A/Bs (docs/training.md "Recipe A/Bs", rounds 3-4)
         decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
                               ffn_dims=128, fine_bev=True, heatmap_offset=True, refinement=CenterRefinement.CELLS),
-        loss=LossConfig(intermediate_tracked_positives=True),
-        # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8")
+        # the tracking stage's label assignment (docs/training.md "Round 10")
+        loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
+        # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
+        # "Round 10"; LET-V's checkpoint reports from 0.15)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
-                                velocity_gain=0.2),
+                                refresh_min_score=0.25, velocity_gain=0.2),
     )
 
 
