@@ -118,7 +118,7 @@ def test_flow_forward_is_self_supervised_and_skips_a_clip_without_three_sweeps(t
     loss.backward()
     assert model.flow.compressor.decoder[-1].weight.grad is not None and model.head.cls.weight.grad is None
     loss, stats = FlowForward(model)(Clip("0001", [val[i] for i in range(3)]))  # a frame without its sweep
-    assert float(loss) == 0.0 and stats["skipped"] == 1.0
+    assert float(loss.detach()) == 0.0 and stats["skipped"] == 1.0
 
 
 def test_bad_configurations_are_config_errors():
