@@ -78,29 +78,14 @@ def test_bad_configurations_are_config_errors():
         preset("huge")
 
 
-def overfit(frame, steps: int, lr: float = 1e-2) -> list[float]:
-    torch.manual_seed(0)
-    model = V2VNet(preset("tiny"))
-    optimizer = torch.optim.AdamW(model.parameters(), lr=lr)
-    losses = []
-    for _ in range(steps):
-        model.train()
-        loss = model.loss(frame).total
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(float(loss.detach()))
-    return losses
-
-
-def test_one_clip_overfit(val):
+def test_one_clip_overfit(val, overfit):
     """A tiny V2VNet learns one fixture frame with its infrastructure sweep: 9 steps take off 40 % of the loss."""
-    losses = overfit(val[0], 9)
+    losses = overfit(lambda: V2VNet(preset("tiny")), val[0], 9)
     assert losses[-1] < 0.6 * losses[0], losses
 
 
 @pytest.mark.slow
-def test_one_clip_overfit_long(val):
+def test_one_clip_overfit_long(val, overfit):
     """40 steps: the loss falls below a fifth."""
-    losses = overfit(val[0], 40, lr=3e-3)
+    losses = overfit(lambda: V2VNet(preset("tiny")), val[0], 40, lr=3e-3)
     assert losses[-1] < 0.2 * losses[0], losses[::10]
