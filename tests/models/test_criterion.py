@@ -165,7 +165,7 @@ def test_intermediate_tracked_positives_give_tracked_objects_to_detect_queries_b
                logit_true=[0, 1, 2], layers=3)
     target = m.match(c, gt)
     assert target.tolist() == [0, -1, 1]  # exclusive: "a" belongs to its track
-    inter = m.intermediate_targets(c, gt, target)
+    inter = m.shared_targets(c, gt, target)
     assert inter.tolist() == [0, 0, 1]  # before the last layer the detect query on "a" is a positive too
     loss = m.frame_loss(c, gt, target, inter)
     plain = ClipMatcher(LossConfig(), K).frame_loss(c, gt, target)

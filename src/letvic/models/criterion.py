@@ -181,7 +181,7 @@ class ClipMatcher:
         self._hungarian(candidates, gt, (~candidates.is_track).nonzero().flatten(), free_gt, target)
         return target
 
-    def intermediate_targets(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> Tensor:
+    def shared_targets(self, candidates: QueryCandidates, gt: GroundTruth, target: Tensor) -> Tensor:
         """(N,) loss targets with tracked objects shared (``LossConfig.intermediate_tracked_positives``: the
         layers before the last; ``last_layer_tracked_positives``: the last): ``target``, plus the GT objects
         that track queries hold Hungarian-matched to the detect queries ``target`` leaves as background
@@ -275,7 +275,7 @@ class ClipMatcher:
         intermediate, last = None, target
         cfg = self.cfg
         if (cfg.intermediate_tracked_positives or cfg.last_layer_tracked_positives) and bool(candidates.is_track.any()):
-            shared = self.intermediate_targets(candidates, gt, target)
+            shared = self.shared_targets(candidates, gt, target)
             intermediate = shared if cfg.intermediate_tracked_positives else target
             last = shared if cfg.last_layer_tracked_positives else target
         loss = self.frame_loss(candidates, gt, last, intermediate)
