@@ -312,6 +312,26 @@ def _id_text(raw: bytes, what: str) -> str:
     return text.decode("ascii")
 
 
+def _check_counts(num_levels: int, channels: int, channels_name: str) -> None:
+    """The level and channel counts of a header (either version) within the parser's bounds."""
+    if not 1 <= num_levels <= MAX_LEVELS:
+        raise _malformed(f"{num_levels} levels, expected 1..{MAX_LEVELS}")
+    if not 1 <= channels <= MAX_CHANNELS:
+        raise _malformed(f"{channels} {channels_name}, expected 1..{MAX_CHANNELS}")
+
+
+def _checked_times_and_pose(sent_ns: int, capture: float, T) -> np.ndarray:
+    """(4, 4) float64 ``T_world_from_inf`` from a header's 16 row-major values, after its sent time (> 0 ns),
+    capture time (finite) and the pose (rigid) are checked."""
+    if sent_ns <= 0:
+        raise _malformed(f"sent time {sent_ns} ns")
+    if not math.isfinite(capture):
+        raise _malformed("capture time is not finite")
+    pose = np.array(T, dtype=np.float64).reshape(4, 4)
+    _check_pose(pose)
+    return pose
+
+
 def _check_pose(T: np.ndarray) -> None:
     if not np.isfinite(T).all():
         raise _malformed("T_world_from_inf is not finite")
@@ -346,18 +366,10 @@ def parse(data: bytes | bytearray | memoryview, max_bytes: int) -> Message:
     T, (seq_id, frame_id, channels, reserved, payload_bytes) = rest[:16], rest[16:]
     if dtype not in (FeatureDtype.FLOAT16, FeatureDtype.FLOAT32):
         raise _malformed(f"dtype {dtype}, expected 1 (float16) or 2 (float32)")
-    if not 1 <= num_levels <= MAX_LEVELS:
-        raise _malformed(f"{num_levels} levels, expected 1..{MAX_LEVELS}")
-    if not 1 <= channels <= MAX_CHANNELS:
-        raise _malformed(f"{channels} channels, expected 1..{MAX_CHANNELS}")
+    _check_counts(num_levels, channels, "channels")
     if reserved != 0:
         raise _malformed("reserved field is not 0")
-    if sent_ns <= 0:
-        raise _malformed(f"sent time {sent_ns} ns")
-    if not math.isfinite(capture):
-        raise _malformed("capture time is not finite")
-    pose = np.array(T, dtype=np.float64).reshape(4, 4)
-    _check_pose(pose)
+    pose = _checked_times_and_pose(sent_ns, capture, T)
     head = _FIXED.size + num_levels * _LEVEL.size
     if n < head + SIGNATURE_BYTES:
         raise _malformed(f"{n} bytes: truncated inside the level table")
@@ -389,18 +401,10 @@ def _parse_codec(data: bytes) -> Message:
     T, (seq_id, frame_id, channels, flags, num_sent, raw_bytes, payload_bytes) = rest[:16], rest[16:]
     if quant not in _QUANTISATIONS:
         raise _malformed(f"quantisation {quant}, expected one of {sorted(_QUANTISATIONS)}")
-    if not 1 <= num_levels <= MAX_LEVELS:
-        raise _malformed(f"{num_levels} levels, expected 1..{MAX_LEVELS}")
-    if not 1 <= channels <= MAX_CHANNELS:
-        raise _malformed(f"{channels} code channels, expected 1..{MAX_CHANNELS}")
+    _check_counts(num_levels, channels, "code channels")
     if flags & ~(FLAG_ZSTD | FLAG_SPARSE):
         raise _malformed(f"flags {flags:#x}: unknown bits set")
-    if sent_ns <= 0:
-        raise _malformed(f"sent time {sent_ns} ns")
-    if not math.isfinite(capture):
-        raise _malformed("capture time is not finite")
-    pose = np.array(T, dtype=np.float64).reshape(4, 4)
-    _check_pose(pose)
+    pose = _checked_times_and_pose(sent_ns, capture, T)
     head = _FIXED2.size + num_levels * _LEVEL2.size
     if n < head + SIGNATURE_BYTES:
         raise _malformed(f"{n} bytes: truncated inside the level table")
