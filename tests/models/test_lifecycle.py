@@ -265,3 +265,16 @@ def test_refresh_min_score_lets_a_detection_below_the_miss_score_refresh_instead
     assert new.box_from.tolist() == [1, 1] and new.ids.tolist() == [7, -1] and new.keep.tolist() == [True, False]
     with_min = Lifecycle(TrackingConfig(**base, refresh_min_score=0.33)).assign(cands())
     assert with_min.box_from.tolist() == [0, 1]  # the threshold is the option's, not the birth score
+
+
+def test_refresh_min_score_outside_zero_one_is_refused():
+    import pytest
+
+    from letvic.engine.trainer import TrainConfig
+    from letvic.errors import ConfigError
+
+    TrainConfig.for_preset("tiny", ["model.tracking.refresh_min_score=0.25"])
+    with pytest.raises(ConfigError, match=r"model\.tracking\.refresh_min_score.*\[0, 1\]"):
+        TrainConfig.for_preset("tiny", ["model.tracking.refresh_min_score=1.5"])
+    with pytest.raises(ConfigError, match=r"refresh_min_score.*finite"):
+        TrainConfig.for_preset("tiny", ["model.tracking.refresh_min_score=nan"])
