@@ -7,6 +7,9 @@ augmentation on, data loading in a worker process) and prints clips/s measured a
 On a GPU machine: ``python benchmarks/bench_train.py --preset paper --device cuda``.
 
 Usage: python benchmarks/bench_train.py [--preset small] [--steps 20] [--threads 2] [--data ROOT] [--device cpu]
+       [--set KEY=VALUE ...]   (TrainConfig overrides, e.g. clips.length=1 or freeze_backbone=true)
+
+``frames_per_s`` is ``clips_per_s`` x the clip length: the figure to compare across recipes whose clips differ.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--data", default=None)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a TrainConfig override (repeatable), applied after the benchmark's own")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(args.data) if args.data else Path(tmp) / "sim"
@@ -41,7 +46,7 @@ def main() -> None:
             simulate(data, preset("demo").replace(seconds=4.0), progress=False)
         cfg = TrainConfig.for_preset(args.preset, [
             f"max_iters={args.steps}", f"threads={args.threads}", "num_workers=1", "val_split=", "log_every=1",
-            "checkpoint_every=100000", f"device={args.device}"])
+            "checkpoint_every=100000", f"device={args.device}", *args.overrides])
         t0 = time.perf_counter()
         train(data, Path(tmp) / "run", cfg, progress=False)
         wall = time.perf_counter() - t0
@@ -50,7 +55,8 @@ def main() -> None:
         rate = (len(timed) - 1) / (timed[-1]["time"] - timed[0]["time"]) if len(timed) > 1 else float("nan")
         peak = torch.cuda.max_memory_allocated() / 2**30 if args.device.startswith("cuda") else None
     out = {"preset": args.preset, "device": args.device, "threads": args.threads, "steps": args.steps,
-           "clips_per_s": rate, "s_per_clip": 1 / rate, "wall_s_incl_setup": wall, "cuda_peak_gib": peak}
+           "overrides": args.overrides, "clips_per_s": rate, "s_per_clip": 1 / rate,
+           "frames_per_s": rate * cfg.clips.length, "wall_s_incl_setup": wall, "cuda_peak_gib": peak}
     print(json.dumps(out, indent=1))
 
 

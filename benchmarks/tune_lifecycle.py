@@ -41,8 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refresh-score", help="refresh_score values: 0 (off), 1 (on)")
     p.add_argument("--refresh-class", help="refresh_class values: 0 (off), 1 (on)")
     p.add_argument("--refresh-min-score", help="refresh_min_score values (0: miss_score)")
+    p.add_argument("--refresh-from-motion", help="refresh_from_motion values: 0 (the query's box), 1 (the motion)")
     p.add_argument("--velocity-gain", help="velocity_gain values in [0, 1] (0: the head's velocity)")
     p.add_argument("--coasting-report", help="coasting_report_score values (0: off)")
+    p.add_argument("--class-vote-decay", help="class_vote_decay values in [0, 1) (0: this frame's class)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -55,8 +57,10 @@ def main(argv: list[str] | None = None) -> int:
                               "refresh_score": _values(args.refresh_score),
                               "refresh_class": _values(args.refresh_class),
                               "refresh_min_score": _values(args.refresh_min_score),
+                              "refresh_from_motion": _values(args.refresh_from_motion),
                               "velocity_gain": _values(args.velocity_gain),
-                              "coasting_report_score": _values(args.coasting_report)}.items()
+                              "coasting_report_score": _values(args.coasting_report),
+                              "class_vote_decay": _values(args.class_vote_decay)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

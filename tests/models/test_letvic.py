@@ -283,3 +283,20 @@ def test_both_sides_share_one_trunk_batch_in_training(model):
         hook.remove()
         model.eval()
     assert seen == [2]
+
+
+def test_class_votes_are_carried_by_the_tracks_and_decide_their_class(model):
+    model.eval()
+    lc = Lifecycle(TrackingConfig(birth_score=0.0, miss_score=0.0, report_score=0.0, class_vote_decay=0.9))
+    with torch.no_grad():
+        o1 = model.step(_frame(0.0), model.initial_state(), lc)
+        assert o1.state.class_votes.shape == (len(o1.state), len(model.cfg.classes))
+        o2 = model.step(_frame(0.1, seed=1), o1.state, lc)
+    t = len(o1.state)
+    probs = torch.sigmoid(o2.class_logits[-1])
+    expected = probs.clone()
+    expected[:t] += 0.9 * o1.state.class_votes
+    assert torch.allclose(o2.assignment.class_votes, expected, atol=1e-5)
+    assert torch.equal(o2.labels, expected.argmax(-1))
+    kept = o2.assignment.keep.nonzero().flatten()
+    assert torch.allclose(o2.state.class_votes, expected[kept], atol=1e-5)

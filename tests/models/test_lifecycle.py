@@ -278,3 +278,70 @@ def test_refresh_min_score_outside_zero_one_is_refused():
         TrainConfig.for_preset("tiny", ["model.tracking.refresh_min_score=1.5"])
     with pytest.raises(ConfigError, match=r"refresh_min_score.*finite"):
         TrainConfig.for_preset("tiny", ["model.tracking.refresh_min_score=nan"])
+
+
+def test_class_votes_keep_a_track_in_the_class_of_its_history():
+    # track 7 was a bicycle (class 1) for a while; this frame its query reads car (class 0) at 0.4 vs 0.35
+    def cands(prior):
+        c = _cands([0.4, 0.9], [True, False], [7, -1], [0, 0])
+        c.probs = torch.tensor([[0.4, 0.35], [0.9, 0.1]])
+        c.labels = torch.tensor([0, 0])
+        c.prior_class_votes = prior
+        return c
+
+    history = torch.tensor([[0.1, 1.5]])
+    off = Lifecycle(TrackingConfig()).assign(cands(history))
+    assert off.labels is None and off.class_votes is None  # off: this frame's class, as released
+    on = Lifecycle(TrackingConfig(class_vote_decay=0.5)).assign(cands(history))
+    assert torch.allclose(on.class_votes, torch.tensor([[0.45, 1.1], [0.9, 0.1]]))
+    assert on.labels.tolist() == [1, 0]  # the track stays a bicycle; the newborn is its own argmax
+    fresh = Lifecycle(TrackingConfig(class_vote_decay=0.5)).assign(cands(None))  # no history yet
+    assert fresh.labels.tolist() == [0, 0]
+    # a long enough run of car evidence turns the track over
+    votes = history
+    for _ in range(4):
+        votes = Lifecycle(TrackingConfig(class_vote_decay=0.5)).assign(cands(votes)).class_votes[:1]
+    assert votes.argmax(-1).tolist() == [0]
+
+
+def test_class_votes_follow_the_refreshing_detection():
+    # track 7's query reads class 0; the detect query refreshing it reads class 1 strongly
+    c = _cands([0.5, 0.8], [True, False], [7, -1], [0, 0])
+    c.boxes = _car_boxes([0.0, 0.5])
+    c.probs = torch.tensor([[0.5, 0.1], [0.1, 0.8]])
+    c.labels = torch.tensor([0, 1])
+    c.prior_class_votes = torch.tensor([[0.6, 0.0]])
+    a = Lifecycle(TrackingConfig(refresh_radius=0.5, refresh_class=True, class_vote_decay=0.5)).assign(c)
+    assert a.box_from.tolist() == [1, 1]
+    assert torch.allclose(a.class_votes[0], torch.tensor([0.4, 0.8])) and a.labels[0] == 1
+
+
+def test_class_vote_decay_outside_zero_one_is_refused():
+    import pytest
+
+    from letvic.engine.inference import check_tracking_range
+    from letvic.engine.trainer import TrainConfig
+    from letvic.errors import ConfigError
+
+    TrainConfig.for_preset("tiny", ["model.tracking.class_vote_decay=0.8"])
+    with pytest.raises(ConfigError, match=r"model\.tracking\.class_vote_decay.*\[0, 1\)"):
+        TrainConfig.for_preset("tiny", ["model.tracking.class_vote_decay=1.0"])
+    with pytest.raises(ConfigError, match=r"--set tracking.class_vote_decay: expected a value in \[0, 1\)"):
+        check_tracking_range("--set tracking.class_vote_decay", "class_vote_decay", 1.0)
+
+
+def test_refresh_from_motion_gates_on_the_predicted_box_not_the_jumped_query():
+    # track 7 was at x=0 moving +10 m/s; dt 0.1 s -> predicted x=1. Its query jumped to x=6 this frame,
+    # beside detect query 2 (x=6.5, a neighbour); detect query 1 (x=1.2) is its own object
+    def cands():
+        c = _cands([0.6, 0.5, 0.5], [True, False, False], [7, -1, -1], [0, 0, 0])
+        c.boxes = _car_boxes([6.0, 1.2, 6.5])
+        prior = _car_boxes([0.0])
+        prior[0, 7] = 10.0
+        c.prior_boxes, c.dt = prior, 0.1
+        return c
+
+    base = dict(birth_score=0.3, refresh_radius=0.5, refresh_min_m=3.0)
+    assert Lifecycle(TrackingConfig(**base)).assign(cands()).box_from.tolist() == [2, 1, 2]
+    a = Lifecycle(TrackingConfig(**base, refresh_from_motion=True)).assign(cands())
+    assert a.box_from.tolist() == [1, 1, 2] and a.ids.tolist() == [7, -1, 10]

@@ -73,11 +73,13 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
 
 def check_tracking_range(where: str, name: str, value) -> None:
     """Refuse a ``TrackingConfig`` value outside its meaning (``where`` names it in the message): scores,
-    probabilities, ratios, IoUs and gains in [0, 1]; radii, distances and counts >= 0."""
+    probabilities, ratios, IoUs and gains in [0, 1], decays in [0, 1); radii, distances and counts >= 0."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return
     if name.endswith(("_score", "_prob", "_ratio", "_iou", "_gain")) and not 0.0 <= value <= 1.0:
         raise ConfigError(f"{where}: expected a value in [0, 1], got {value!r}")
+    if name.endswith("_decay") and not 0.0 <= value < 1.0:
+        raise ConfigError(f"{where}: expected a value in [0, 1), got {value!r}")
     if value < 0:
         raise ConfigError(f"{where}: expected a value >= 0, got {value!r}")
 

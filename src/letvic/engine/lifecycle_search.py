@@ -17,7 +17,7 @@ from pathlib import Path
 
 from letvic.data.formats import open_dataset
 from letvic.engine.checkpoint import load_weights, save_weights
-from letvic.engine.inference import track_dataset
+from letvic.engine.inference import check_tracking_range, track_dataset
 from letvic.errors import ConfigError
 from letvic.models.config import TrackingConfig
 from letvic.models.letvic import LETVIC
@@ -25,8 +25,8 @@ from letvic.overrides import to_dict
 
 #: the lifecycle fields a search may vary
 SEARCHABLE = ("birth_score", "report_score", "miss_score", "max_misses", "refresh_radius", "refresh_min_m",
-              "refresh_score", "refresh_class", "refresh_min_score", "velocity_gain",
-              "coasting_report_score")
+              "refresh_score", "refresh_class", "refresh_min_score", "refresh_from_motion", "velocity_gain",
+              "coasting_report_score", "class_vote_decay")
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,8 @@ def grid_points(base: TrackingConfig, grid: dict[str, list[float]]) -> list[Trac
     for n in names:
         if not grid[n]:
             raise ConfigError(f"lifecycle search: no values given for {n}")
+        for v in grid[n]:
+            check_tracking_range(f"lifecycle search: {n}", n, v)
     types = {f.name: f.type for f in fields(TrackingConfig)}
     out = []
     for combo in itertools.product(*(grid[n] for n in names)):

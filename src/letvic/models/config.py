@@ -207,8 +207,19 @@ class TrackingConfig:
     fraction each frame (an alpha filter; 0: off, the velocity head's output, as released). The estimate
     is what the track reports and what advances its reference into the next frame.
 
+    ``refresh_from_motion``: the refresh gate is centred on the track's previous box moved by the ego motion
+    and advanced by its velocity x dt (a constant-velocity prediction, as tracking-by-detection's) instead of
+    the box its query decodes this frame (False, as before): a track query that jumps to a neighbour then
+    still takes its own object's detection.
+
     ``coasting_report_score``: at inference a live track that no detect query refreshed this frame is
     reported only when its own score is >= this (0: off, ``report_score`` alone decides, as released).
+
+    ``class_vote_decay``: at inference a track reports the class of its accumulated class evidence - each
+    frame ``votes <- class_vote_decay x votes + p``, p the class probabilities of the box it reports (its
+    refreshing detection's, or its own query's) - instead of this frame's argmax (0: off, this frame's
+    class, as released; in [0, 1)). A rider read as a bicycle, then a car, then a traffic cone keeps one
+    class, so its track is not cut into pieces by the per-class evaluation.
     """
 
     birth_score: float = 0.4
@@ -224,8 +235,10 @@ class TrackingConfig:
     refresh_score: bool = False
     refresh_class: bool = False
     refresh_min_score: float = 0.0
+    refresh_from_motion: bool = False
     velocity_gain: float = 0.0
     coasting_report_score: float = 0.0
+    class_vote_decay: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -342,10 +355,10 @@ def small() -> ModelConfig:
         # the tracking stage's label assignment (docs/training.md "Round 10")
         loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
         # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
-        # "Round 10"; LET-V's checkpoint reports from 0.15)
+        # "Round 10", "Round 11"; LET-V's checkpoint reports from 0.15)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
-                                refresh_min_score=0.25, velocity_gain=0.2),
+                                refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2),
     )
 
 
@@ -379,7 +392,7 @@ def preset(name: str) -> ModelConfig:
 _MAY_BE_ZERO = {"extra_levels", "memory_bank_len", "max_misses", "levels", "bottleneck_channels", "zstd_level"}
 #: float fields that are fractions: (low, high, high excluded)
 _FRACTIONS = {"dropout": (0.0, 1.0, True), "bn_momentum": (0.0, 1.0, False), "focal_alpha": (0.0, 1.0, False),
-              "sparsity_threshold": (0.0, 1.0, True)}
+              "sparsity_threshold": (0.0, 1.0, True), "class_vote_decay": (0.0, 1.0, True)}
 
 
 def check_model_ranges(cfg: ModelConfig) -> None:

@@ -290,7 +290,8 @@ class LETVIC(nn.Module):
                                      heatmap_shape=None if heatmap is None else dec_shape,
                                      anchor_xy=None if heatmap is None else
                                      normalized_to_metric(ref[0].detach().float(), self.grid)[:, :2],
-                                     prior_boxes=state.boxes.detach().float(), dt=float(inputs.dt))
+                                     prior_boxes=state.boxes.detach().float(), dt=float(inputs.dt),
+                                     probs=probs, prior_class_votes=state.class_votes)
 
         # ---- the one place where training and inference differ: who assigns identities ----
         assignment = assigner.assign(candidates, inputs.gt)
@@ -302,7 +303,7 @@ class LETVIC(nn.Module):
         if assignment.scores is not None:  # scores confirmed by a refreshing detection
             scores = assignment.scores
             candidates = replace(candidates, scores=scores)
-        if assignment.labels is not None:  # classes taken from a refreshing detection
+        if assignment.labels is not None:  # classes taken from a refreshing detection or voted
             labels = assignment.labels
             candidates = replace(candidates, labels=labels)
         if assignment.velocity is not None:  # velocities filtered from the tracks' motion

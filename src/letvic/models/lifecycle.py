@@ -23,7 +23,10 @@ detection's class: a carried query's class can flip (a bicycle's track query rea
 while the heatmap-born detection on the same object is classified afresh. Why the refresh: a track
 query's reference is advanced by its predicted velocity and the decoder barely re-localises it, so its
 centre error grows from frame to frame (docs/training.md "Track-query drift"), while a heatmap-born
-detect query is placed afresh every frame from the sub-cell offset.
+detect query is placed afresh every frame from the sub-cell offset. With ``refresh_from_motion`` the gate is
+centred on the track's previous box advanced by its velocity (``QueryCandidates.prior_boxes``) instead of
+its query's box: a track query can jump to a neighbour (the val rider of session 12: 5 m, onto a pedestrian),
+and the jump then takes the neighbour's detection while the rider's own is born as a new identity.
 
 With ``TrackingConfig.velocity_gain`` g > 0 (not in the release) a carried track's velocity is filtered
 from its motion: v <- v + g x (v_measured - v), where v_measured is this frame's box centre (refreshed or
@@ -37,6 +40,14 @@ track that no detect query refreshed this frame - a coasting track, carried by i
 reported only when its own score is >= c (it stays alive by the miss rule as before): tracking-by-detection
 reports only tracks matched to a detection in the frame, and a coasting track's drifting box is both a
 false positive and a miss of its object.
+
+With ``TrackingConfig.class_vote_decay`` d > 0 (not in the release) each query carries class evidence
+``votes = p + d x votes_prev`` - p (K,) the class probabilities of the box it reports (a refreshed track's:
+its detection's), ``votes_prev`` the track's evidence of the previous frame (none for a detect query) - and
+reports ``argmax(votes)``. Why: an uncertain object's per-frame class flips (the val rider of session 12:
+bicycle, car, traffic cone, bicycle ... over consecutive frames), and the evaluation scores each class
+apart, so every flip ends one class's track and starts another's; tracking-by-detection, which tracks each
+class on its own, does not flip. The score (births, misses, reporting) stays the frame's max probability.
 """
 
 from __future__ import annotations
@@ -74,7 +85,7 @@ class Lifecycle:
             # with refresh_score a refreshed track cannot miss, so every track may take a detection
             box_from = refresh_sources(candidates, is_track if cfg.refresh_score else alive_track,
                                        cfg.refresh_radius, cfg.refresh_min_score or cfg.miss_score, cfg.refresh_min_m,
-                                       any_class=cfg.refresh_class)
+                                       any_class=cfg.refresh_class, from_motion=cfg.refresh_from_motion)
             refreshed = box_from != torch.arange(len(box_from), device=box_from.device)
             born[box_from[refreshed]] = False
             boxes = boxes[box_from]
@@ -92,6 +103,10 @@ class Lifecycle:
             dropped = cand[~unique]
             born[dropped] = False
             alive_track[dropped] = False
+        votes = None
+        if cfg.class_vote_decay > 0 and candidates.probs is not None:
+            votes = class_votes(candidates, box_from, cfg.class_vote_decay)
+            labels = votes.argmax(-1)
         velocity = None
         if cfg.velocity_gain > 0:
             velocity = filtered_velocity(candidates, boxes, cfg.velocity_gain)
@@ -108,8 +123,21 @@ class Lifecycle:
         return IdentityAssignment(ids=ids, keep=keep, miss_counts=misses, report=report,
                                   next_id=candidates.next_id + n_born, box_from=box_from,
                                   scores=scores if cfg.refresh_score and box_from is not None else None,
-                                  labels=labels if cfg.refresh_class and box_from is not None else None,
-                                  velocity=velocity)
+                                  labels=labels if votes is not None or (cfg.refresh_class and box_from is not None)
+                                  else None,
+                                  velocity=velocity, class_votes=votes)
+
+
+def class_votes(candidates: QueryCandidates, box_from: torch.Tensor | None, decay: float) -> torch.Tensor:
+    """(N, K) the queries' class evidence after this frame: the class probabilities of the box each reports
+    (``box_from``'s query's; its own where None) plus, for the T incoming tracks, ``decay`` x their evidence
+    of the previous frame (``candidates.prior_class_votes``, (T, K); none: nothing added)."""
+    probs = candidates.probs.detach().float()
+    votes = (probs if box_from is None else probs[box_from]).clone()
+    prior = candidates.prior_class_votes
+    if prior is not None and prior.shape[0] > 0:
+        votes[: prior.shape[0]] += decay * prior.to(votes)
+    return votes
 
 
 def filtered_velocity(candidates: QueryCandidates, boxes: torch.Tensor, gain: float) -> torch.Tensor | None:
@@ -143,10 +171,12 @@ def _missed(scores: torch.Tensor, is_track: torch.Tensor, misses: torch.Tensor, 
 
 
 def refresh_sources(candidates: QueryCandidates, tracks_mask: torch.Tensor, radius_factor: float,
-                    min_score: float, min_radius_m: float = 0.0, any_class: bool = False) -> torch.Tensor:
+                    min_score: float, min_radius_m: float = 0.0, any_class: bool = False,
+                    from_motion: bool = False) -> torch.Tensor:
     """(N,) long: the query whose box each query reports - itself, or for a track of ``tracks_mask``
     the nearest detect query of its class (of any class with ``any_class``) scoring >= ``min_score``
-    within ``max(radius_factor x sqrt(l x w), min_radius_m)`` metres of the track's box.
+    within ``max(radius_factor x sqrt(l x w), min_radius_m)`` metres of the track's box (with
+    ``from_motion``: of its previous box advanced by its velocity x ``dt``, where the candidates carry one).
 
     Greedy over the tracks, best score first; each detect query refreshes at most one track.
     """
@@ -158,7 +188,12 @@ def refresh_sources(candidates: QueryCandidates, tracks_mask: torch.Tensor, radi
         return source
     tracks = tracks[torch.argsort(candidates.scores[tracks].detach(), descending=True)]
     boxes = candidates.boxes.detach().float()
-    d = torch.cdist(boxes[tracks, :2], boxes[dets, :2])  # (T, D) metres
+    centres = boxes[:, :2]
+    prior = candidates.prior_boxes
+    if from_motion and prior is not None and prior.shape[0] > 0:
+        centres = centres.clone()
+        centres[: prior.shape[0]] = prior[:, :2].float() + prior[:, 7:9].float() * candidates.dt
+    d = torch.cdist(centres[tracks], centres[dets])  # (T, D) metres
     size = (boxes[tracks, 3].clamp_min(0) * boxes[tracks, 4].clamp_min(0)).sqrt()
     gate = (radius_factor * size).clamp_min(min_radius_m)
     ok = d < gate[:, None]

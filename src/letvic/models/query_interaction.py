@@ -190,5 +190,6 @@ class QueryInteraction(nn.Module):
             ids=assignment.ids[idx], scores=candidates.scores[idx].detach(),
             miss_counts=assignment.miss_counts[idx], labels=candidates.labels[idx],
             boxes=candidates.boxes[idx].detach(), memory=mem, memory_mask=mem_empty,
+            class_votes=None if assignment.class_votes is None else assignment.class_votes[idx],
             next_id=assignment.next_id,
         )

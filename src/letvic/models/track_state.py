@@ -39,6 +39,8 @@ class TrackState:
         boxes: (T, 9) box tensor (:mod:`letvic.models.box_coder`) at the last frame, vehicle frame.
         memory: (1, T, M, C) memory bank of past contents (None when the bank is off).
         memory_mask: (T, M) bool, True where a memory slot is EMPTY (None when the bank is off).
+        class_votes: (T, K) float accumulated class evidence of each track (``TrackingConfig.class_vote_decay``;
+            None when the lifecycle does not vote, and in training).
         bev: (1, H * W, C) BEV of the frame the state comes from (detached), or None.
         T_world_from_veh: (4, 4) float64 numpy pose of that frame's vehicle LiDAR, or None.
         timestamp: vehicle timestamp of that frame in seconds, or None before the first frame.
@@ -55,6 +57,7 @@ class TrackState:
     boxes: Tensor
     memory: Tensor | None = None
     memory_mask: Tensor | None = None
+    class_votes: Tensor | None = None
     bev: Tensor | None = None
     T_world_from_veh: np.ndarray | None = None
     timestamp: float | None = None
@@ -78,6 +81,8 @@ class TrackState:
             raise ValueError("TrackState.memory and memory_mask must be given together")
         if self.memory is not None and (self.memory.shape[:2] != (1, t) or self.memory_mask.shape[0] != t):
             raise ValueError(f"TrackState.memory must be (1, {t}, M, C), got {tuple(self.memory.shape)}")
+        if self.class_votes is not None and (self.class_votes.dim() != 2 or self.class_votes.shape[0] != t):
+            raise ValueError(f"TrackState.class_votes must be ({t}, K), got {tuple(self.class_votes.shape)}")
 
     @classmethod
     def empty(cls, embed_dims: int, device: torch.device | str = "cpu", memory_len: int = 0) -> TrackState:
@@ -108,6 +113,7 @@ class TrackState:
             labels=self.labels[index], boxes=self.boxes[index],
             memory=None if self.memory is None else self.memory[:, index],
             memory_mask=None if self.memory_mask is None else self.memory_mask[index],
+            class_votes=None if self.class_votes is None else self.class_votes[index],
         )
 
     def detach(self) -> TrackState:
@@ -143,6 +149,9 @@ class QueryCandidates:
         prior_boxes: (T, 9) the incoming tracks' boxes of the previous frame moved into this one by the ego
             motion alone (centre, heading and velocity; not advanced by the velocity), or None.
         dt: seconds since the previous frame (0 at a sequence's first frame).
+        probs: (N, K) class probabilities of the last layer (those ``scores`` / ``labels`` are the max /
+            argmax of), or None.
+        prior_class_votes: (T, K) the incoming tracks' accumulated class evidence, or None (none yet).
     """
 
     is_track: Tensor
@@ -160,6 +169,8 @@ class QueryCandidates:
     anchor_xy: Tensor | None = None
     prior_boxes: Tensor | None = None
     dt: float = 0.0
+    probs: Tensor | None = None
+    prior_class_votes: Tensor | None = None
 
     def __len__(self) -> int:
         return self.is_track.shape[0]
@@ -189,6 +200,8 @@ class IdentityAssignment:
             reporting its detection's class, ``TrackingConfig.refresh_class``), else None.
         velocity: (N, 2) m/s, the velocities reported and carried on, when they differ from the queries' own
             boxes' (tracks filtered from their measured motion, ``TrackingConfig.velocity_gain``), else None.
+        class_votes: (N, K) each query's accumulated class evidence after this frame, carried on by the
+            tracks (``TrackingConfig.class_vote_decay``), else None.
     """
 
     ids: Tensor
@@ -202,3 +215,4 @@ class IdentityAssignment:
     scores: Tensor | None = None
     labels: Tensor | None = None
     velocity: Tensor | None = None
+    class_votes: Tensor | None = None
