@@ -358,7 +358,8 @@ def small() -> ModelConfig:
         # "Round 10", "Round 11"; LET-VIC's checkpoint gates its refresh from a 2 m floor)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
-                                refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2),
+                                refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2,
+                                class_vote_decay=0.5),
     )
 
 
