@@ -326,6 +326,8 @@ def test_class_vote_decay_outside_zero_one_is_refused():
     TrainConfig.for_preset("tiny", ["model.tracking.class_vote_decay=0.8"])
     with pytest.raises(ConfigError, match=r"model\.tracking\.class_vote_decay.*\[0, 1\)"):
         TrainConfig.for_preset("tiny", ["model.tracking.class_vote_decay=1.0"])
+    with pytest.raises(ConfigError, match=r"class_vote_decay.*finite"):
+        TrainConfig.for_preset("tiny", ["model.tracking.class_vote_decay=nan"])
     with pytest.raises(ConfigError, match=r"--set tracking.class_vote_decay: expected a value in \[0, 1\)"):
         check_tracking_range("--set tracking.class_vote_decay", "class_vote_decay", 1.0)
 
