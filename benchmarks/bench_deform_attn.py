@@ -1,4 +1,4 @@
-"""Peak memory and time of one paper-size VIC cross-attention sampling call, both implementations.
+"""Peak memory and time of one paper-size VIC cross-attention sampling call, each implementation.
 
 Paper size (REFERENCE section 2): 200 x 200 = 40000 BEV queries, 8 heads of 32 channels, 4 FPN levels
 of 256^2 / 128^2 / 64^2 / 32^2 cells, 4 height anchors x 2 points = 8 points per head and level
@@ -8,6 +8,10 @@ two sides (vehicle and infrastructure, one call each).
 Each implementation runs in its own subprocess; the peak resident memory above the inputs is read
 from /proc/self/status (VmHWM after resetting it through /proc/self/clear_refs), so allocations that
 tracemalloc cannot see are counted. On CUDA, torch.cuda.max_memory_allocated is used instead.
+
+Implementations (letvic.ops.deform_attn): ``reference`` (stack then weight), ``grid`` (grid_sample level
+by level over query chunks) and ``gather`` (one weighted embedding_bag per chunk; what ``ms_deform_attn``
+runs on CPU without autograd).
 
     python benchmarks/bench_deform_attn.py [--queries 40000] [--chunk 10000] [--device cpu] [--train]
 """
@@ -21,6 +25,9 @@ import sys
 import time
 
 
+IMPLS = ("reference", "grid", "gather")
+
+
 def _rss_kib(key: str) -> int:
     with open("/proc/self/status") as f:
         for line in f:
@@ -32,11 +39,11 @@ def _rss_kib(key: str) -> int:
 def _child(args: argparse.Namespace) -> None:
     import torch
 
-    from letvic.ops.deform_attn import ms_deform_attn, ms_deform_attn_reference
+    from letvic.ops.deform_attn import ms_deform_attn_gather, ms_deform_attn_grid, ms_deform_attn_reference
 
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    fn = ms_deform_attn if args.impl == "chunked" else ms_deform_attn_reference
+    fn = {"reference": ms_deform_attn_reference, "grid": ms_deform_attn_grid, "gather": ms_deform_attn_gather}[args.impl]
     side = args.side
     shapes = torch.tensor([[256, 256], [128, 128], [64, 64], [32, 32]], dtype=torch.long, device=device)
     s = int((shapes[:, 0] * shapes[:, 1]).sum())
@@ -85,13 +92,13 @@ def main() -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--train", action="store_true", help="forward + backward instead of inference")
     p.add_argument("--side", type=int, default=2, help="calls (one per side)")
-    p.add_argument("--impl", choices=["chunked", "reference"], help=argparse.SUPPRESS)
+    p.add_argument("--impl", choices=list(IMPLS), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.impl:
         _child(args)
         return 0
     results = {}
-    for impl in ("reference", "chunked"):
+    for impl in IMPLS:
         cmd = [sys.executable, __file__, "--impl", impl] + sys.argv[1:]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
@@ -104,8 +111,11 @@ def main() -> int:
           f"chunk={args.chunk}")
     for impl, r in results.items():
         print(f"  {impl:9s}: peak {r['peak_bytes'] / 2**30:7.3f} GiB   {r['seconds_per_side'] * 1000:9.1f} ms/side")
-    ratio = results["chunked"]["peak_bytes"] / max(results["reference"]["peak_bytes"], 1)
-    print(f"  chunked / reference peak memory: {ratio:.3f} (target <= 0.25)")
+    for impl in ("grid", "gather"):
+        ratio = results[impl]["peak_bytes"] / max(results["reference"]["peak_bytes"], 1)
+        print(f"  {impl} / reference peak memory: {ratio:.3f} (target <= 0.25)")
+    speed = results["grid"]["seconds_per_side"] / results["gather"]["seconds_per_side"]
+    print(f"  gather is {speed:.2f}x as fast as grid")
     return 0
 
 

@@ -65,3 +65,17 @@ def test_model_info_json(capsys):
     assert out["macs"] > 0 and out["paper_macs"] == 514.86e9
     assert main(["model-info", "--preset", "tiny", "--no-macs"]) == 0
     assert "paper 30.11 M" in capsys.readouterr().out
+
+
+def test_sampling_macs_do_not_depend_on_the_sampling_path(monkeypatch):
+    """CPU inference gathers with embedding_bag; its MACs equal grid_sample's 4 taps per sample and channel."""
+    from letvic.ops import deform_attn
+
+    torch.manual_seed(0)
+    model = LETVIC(tiny())
+    frame = synthetic_frame(tiny(), 2000)
+    gathered = count_macs(model, frame)
+    monkeypatch.setattr(deform_attn, "ms_deform_attn_gather", deform_attn.ms_deform_attn_grid)
+    sampled = count_macs(model, frame)
+    assert gathered.sampling > 0
+    assert gathered.sampling == sampled.sampling and gathered.total == sampled.total

@@ -121,6 +121,34 @@ def test_max_over_real_points_only_and_gradients():
     assert enc.linear.weight.grad.abs().sum() > 0
 
 
+def test_pillar_features_equal_linear_bn_relu_max_with_real_statistics():
+    """The eval fold of BatchNorm into the Linear and the ReLU after the max give the textbook value."""
+    gen = torch.Generator().manual_seed(3)
+    enc = PillarEncoder(cfg())
+    with torch.no_grad():
+        enc.linear.weight.normal_(generator=gen)
+        enc.norm.running_mean.normal_(generator=gen)
+        enc.norm.running_var.uniform_(0.2, 3.0, generator=gen)
+        enc.norm.weight.normal_(generator=gen)
+        enc.norm.bias.normal_(generator=gen)
+    pts = cloud(400, gen, -5, 5)
+    for training in (False, True):
+        enc.train(training)
+        p = enc.voxelize([pts], generator=torch.Generator().manual_seed(0))
+        with torch.no_grad():
+            feats = torch.relu(enc.norm(enc.linear(enc.decorate(p))))
+            expected = torch.stack([feats[p.pillar_of_point == i].max(0).values for i in range(p.num_pillars)])
+            torch.testing.assert_close(enc.pillar_features(p), expected, atol=1e-5, rtol=1e-5)
+
+
+def test_canvas_is_channels_last_on_cpu():
+    gen = torch.Generator().manual_seed(4)
+    enc = PillarEncoder(cfg()).eval()
+    out = enc([cloud(200, gen)])
+    assert out.is_contiguous(memory_format=torch.channels_last)
+    assert out.reshape(out.shape[0], out.shape[1], -1).shape[-1] == out.shape[2] * out.shape[3]
+
+
 def test_bad_points_shape():
     with pytest.raises(ValueError, match="points"):
         PillarEncoder(cfg())([torch.zeros(5, 3)])

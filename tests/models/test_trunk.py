@@ -38,3 +38,17 @@ def test_paper_parameter_counts():
     trunk = BEVTrunk(cfg.trunk, cfg.vehicle_pillars.out_channels)
     assert round(n_params(trunk.backbone) / 1e6, 2) == 4.21
     assert round(n_params(trunk.neck) / 1e6, 2) == 2.48
+
+
+def test_channels_last_on_cpu_same_values_as_nchw():
+    """The trunk runs channels-last on CPU; its maps equal its modules run on the NCHW canvas."""
+    torch.manual_seed(0)
+    trunk = BEVTrunk(tiny().trunk, 16).eval()
+    x = torch.randn(2, 16, 32, 32)
+    with torch.no_grad():
+        out = trunk(x)  # converted to channels-last inside forward
+        reference = trunk.neck(trunk.backbone(x))  # the same modules on the NCHW layout
+    assert all(o.is_contiguous(memory_format=torch.channels_last) for o in out)
+    assert not reference[0].is_contiguous(memory_format=torch.channels_last)
+    for a, b in zip(out, reference):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)

@@ -9,12 +9,18 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from letvic.ops.deform_attn import ms_deform_attn, ms_deform_attn_reference
+from letvic.ops import deform_attn
+from letvic.ops.deform_attn import (ms_deform_attn, ms_deform_attn_gather, ms_deform_attn_grid,
+                                      ms_deform_attn_reference)
 
 IMPLEMENTATIONS = [
     pytest.param(lambda *a: ms_deform_attn_reference(*a), id="reference"),
     pytest.param(lambda *a: ms_deform_attn(*a), id="chunked-none"),
     pytest.param(lambda *a: ms_deform_attn(*a, query_chunk=3), id="chunked-3"),
+    pytest.param(lambda *a: ms_deform_attn_grid(*a), id="grid-none"),
+    pytest.param(lambda *a: ms_deform_attn_grid(*a, query_chunk=3), id="grid-3"),
+    pytest.param(lambda *a: ms_deform_attn_gather(*a), id="gather-none"),
+    pytest.param(lambda *a: ms_deform_attn_gather(*a, query_chunk=2), id="gather-2"),
 ]
 
 
@@ -74,7 +80,7 @@ def test_edge_convention_and_zero_padding():
     # pixel (row 2, col 1) centre: x = 1.5 / 4, y = 2.5 / 3 ; then a point outside
     loc = torch.tensor([[1.5 / 4, 2.5 / 3], [1.7, 0.5]], dtype=torch.float64).view(1, 2, 1, 1, 1, 2)
     w = torch.ones(1, 2, 1, 1, 1, dtype=torch.float64)
-    for fn in (ms_deform_attn, ms_deform_attn_reference):
+    for fn in (ms_deform_attn, ms_deform_attn_reference, ms_deform_attn_grid, ms_deform_attn_gather):
         out = fn(value, shapes, loc, w)
         assert out[0, 0, 0].item() == pytest.approx(2 * 4 + 1)
         assert out[0, 1, 0].item() == 0.0
@@ -86,12 +92,13 @@ def test_implementations_agree_float32_chunked():
                                               p=4, dtype=torch.float32)
     ref = ms_deform_attn_reference(value, shapes, loc, weights)
     for chunk in (None, 1, 10, 37, 100):
-        torch.testing.assert_close(ms_deform_attn(value, shapes, loc, weights, query_chunk=chunk), ref,
-                                   atol=1e-5, rtol=1e-5)
+        for fn in (ms_deform_attn_grid, ms_deform_attn_gather):
+            torch.testing.assert_close(fn(value, shapes, loc, weights, query_chunk=chunk), ref, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("fn", [ms_deform_attn, ms_deform_attn_gather], ids=["grid", "gather"])
 @pytest.mark.parametrize("chunk", [None, 2])
-def test_gradcheck(chunk):
+def test_gradcheck(chunk, fn):
     gen = torch.Generator().manual_seed(2)
     value, shapes, loc, weights = make_inputs(gen, b=1, q=3, m=2, d=2, shapes=((3, 4), (2, 2)), p=2)
     # keep locations away from pixel-centre lines where bilinear interpolation has kinks
@@ -99,7 +106,7 @@ def test_gradcheck(chunk):
     value.requires_grad_(True)
     weights.requires_grad_(True)
     assert torch.autograd.gradcheck(
-        lambda v, l, w: ms_deform_attn(v, shapes, l, w, query_chunk=chunk), (value, loc, weights),
+        lambda v, l, w: fn(v, shapes, l, w, query_chunk=chunk), (value, loc, weights),
         eps=1e-6, atol=1e-5)
 
 
@@ -107,12 +114,14 @@ def test_gradients_agree_between_implementations():
     gen = torch.Generator().manual_seed(3)
     inputs = make_inputs(gen, b=2, q=9, m=2, d=4, p=2)
     grads = []
-    for fn, kw in ((ms_deform_attn_reference, {}), (ms_deform_attn, {"query_chunk": 4})):
+    for fn, kw in ((ms_deform_attn_reference, {}), (ms_deform_attn, {"query_chunk": 4}),
+                   (ms_deform_attn_gather, {"query_chunk": 4})):
         v, s, l, w = (t.clone().requires_grad_(t.is_floating_point()) if t.is_floating_point() else t for t in inputs)
         fn(v, s, l, w, **kw).square().sum().backward()
         grads.append((v.grad, l.grad, w.grad))
-    for a, b in zip(*grads):
-        torch.testing.assert_close(a, b)
+    for other in grads[1:]:
+        for a, b in zip(grads[0], other):
+            torch.testing.assert_close(a, b)
 
 
 def test_bad_shapes_raise():
@@ -154,3 +163,33 @@ def test_random_shapes_match_naive(b, q, m, d, p, shapes, chunk, seed):
     torch.testing.assert_close(ms_deform_attn(value, shapes_t, loc, weights, query_chunk=chunk), expected,
                                atol=1e-6, rtol=0)
     torch.testing.assert_close(ms_deform_attn_reference(value, shapes_t, loc, weights), expected, atol=1e-6, rtol=0)
+    torch.testing.assert_close(ms_deform_attn_gather(value, shapes_t, loc, weights, query_chunk=chunk), expected,
+                               atol=1e-6, rtol=0)
+
+
+def test_dispatch_gather_without_autograd_grid_with_it(monkeypatch):
+    """ms_deform_attn samples with the gather path in inference and with grid_sample when it trains."""
+    gen = torch.Generator().manual_seed(7)
+    value, shapes, loc, weights = make_inputs(gen, dtype=torch.float32)
+    called = []
+    for name in ("ms_deform_attn_gather", "ms_deform_attn_grid"):
+        real = getattr(deform_attn, name)
+        monkeypatch.setattr(deform_attn, name, lambda *a, _r=real, _n=name, **k: called.append(_n) or _r(*a, **k))
+    with torch.no_grad():
+        deform_attn.ms_deform_attn(value, shapes, loc, weights)
+    deform_attn.ms_deform_attn(value, shapes, loc, weights)  # no input requires grad
+    deform_attn.ms_deform_attn(value.requires_grad_(True), shapes, loc, weights)
+    assert called == ["ms_deform_attn_gather", "ms_deform_attn_gather", "ms_deform_attn_grid"]
+
+
+def test_gather_nan_and_far_locations_read_zero():
+    value = torch.ones(1, 12, 1, 2)
+    shapes = torch.tensor([[3, 4]])
+    loc = torch.tensor([[float("nan"), 0.5], [0.5, float("inf")], [-5.0, 0.5], [1e9, -1e9], [-1e-3, 0.5]]
+                       ).view(1, 5, 1, 1, 1, 2)
+    w = torch.ones(1, 5, 1, 1, 1)
+    out = ms_deform_attn_gather(value, shapes, loc, w)
+    torch.testing.assert_close(out[0, :4], torch.zeros(4, 2))
+    # just outside the left edge: half a pixel from the first column's centre minus a bit -> about 0.5
+    assert 0.45 < out[0, 4, 0].item() < 0.55
+    torch.testing.assert_close(out[0, 4], ms_deform_attn_grid(value, shapes, loc[:, 4:], w[:, 4:])[0, 0])

@@ -70,8 +70,22 @@ def test_a_clean_link_fuses_every_frame_of_two_sequences(stream_root):
     assert 25 <= sorted(run.vehicle.age_ms)[len(run.vehicle.age_ms) // 2] <= 140
 
 
+def slow_vehicle_model():
+    """The reporting tiny model whose vehicle step takes at least 40 ms more (its roadside features do not):
+    slower than sweeps every 20 ms on any machine, however fast its CPU runs the tiny model."""
+    model = reporting_tiny_model()
+    step = model.step
+
+    def slow_step(*args, **kwargs):
+        time.sleep(0.04)
+        return step(*args, **kwargs)
+
+    model.step = slow_step
+    return model
+
+
 def test_a_vehicle_behind_its_sweeps_tracks_every_frame_and_still_fuses_their_messages(stream_root):
-    run = run_pair(reporting_tiny_model, stream_root, speed=5.0)  # sweeps every 20 ms: faster than its steps
+    run = run_pair(slow_vehicle_model, stream_root, speed=5.0)  # sweeps every 20 ms: faster than its steps
     assert_every_frame(run, 40)
     r = run.vehicle
     assert sorted(r.end_to_end_ms)[-1] > 300  # it fell behind

@@ -118,8 +118,9 @@ class TemporalSelfAttention(nn.Module):
         offsets = self.sampling_offsets(x).view(b, q, m, QUEUE, p, 2).permute(0, 3, 1, 2, 4, 5)
         weights = self.attention_weights(x).view(b, q, m, QUEUE, p).softmax(-1).permute(0, 3, 1, 2, 4)
         ref = torch.stack([ref_prev_b, ref_curr_b], dim=1)  # (B, 2, Q, 2)
-        norm = torch.tensor([w, h], dtype=torch.float32, device=query.device)
-        loc = ref[:, :, :, None, None, :] + offsets.float() / norm  # (B, 2, Q, M, P, 2)
+        inv = torch.tensor([1.0 / w, 1.0 / h], dtype=torch.float32, device=query.device)
+        # (B, 2, Q, M * P, 2): offsets in cells -> normalised, plus each queue entry's reference point
+        loc = (offsets.float() * inv).reshape(b, QUEUE, q, m * p, 2) + ref.unsqueeze(3)
         shapes = torch.tensor([[h, w]], dtype=torch.long, device=query.device)
         out = ms_deform_attn(value, shapes, loc.reshape(b * QUEUE, q, m, 1, p, 2),
                              weights.reshape(b * QUEUE, q, m, 1, p), query_chunk=self.query_chunk)

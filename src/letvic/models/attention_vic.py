@@ -126,9 +126,10 @@ class VICCrossAttention(nn.Module):
         b, q, m, n_levels, p, _ = offsets.shape
         k = self.height_anchors
         # float32 whatever the autocast dtype: bfloat16 cannot resolve a cell of a 256-cell map.
-        norm = spatial_shapes.flip(-1).float().view(1, 1, 1, n_levels, 1, 1, 2)  # (W, H)
-        off = offsets.float().view(b, q, m, n_levels, p // k, k, 2) / norm
-        return (uv.float()[:, :, None, None, None] + off).view(b, q, m, n_levels, p, 2)
+        # 1 / (W, H) per (level, point), full trailing shape: the product broadcasts over (B, Q, M) only
+        inv = (1.0 / spatial_shapes.flip(-1).float()).view(n_levels, 1, 2).expand(n_levels, p, 2).contiguous()
+        off = (offsets.float() * inv).view(b, q, m * n_levels * (p // k), k * 2)
+        return (off + uv.float().reshape(b, q, 1, k * 2)).view(b, q, m, n_levels, p, 2)
 
     def forward(self, query: Tensor, query_pos: Tensor, sides: list[ProjectedSide],
                 cec: CalibrationCompensation | None = None) -> Tensor:

@@ -4,7 +4,9 @@ MACs come from ``torch.utils.flop_counter.FlopCounterMode`` (FLOPs / 2: it count
 two FLOPs) while one :meth:`LETVIC.step` runs at inference on a synthetic cooperative frame. The
 counter has no formula for ``grid_sample``, the sampling core of deformable attention; it is given one
 here (4 bilinear taps per output value and channel = 4 MACs) and reported separately as
-``sampling_macs``. Element-wise work (activations, norms, softmax) is not counted, as in mmcv.
+``sampling_macs``. The CPU inference path samples with a weighted ``embedding_bag`` instead
+(:func:`letvic.ops.deform_attn.ms_deform_attn_gather`: one row of D channels per bilinear corner), counted
+as one MAC per row and channel - the same 4 MACs per sample and channel. Element-wise work (activations, norms, softmax) is not counted, as in mmcv.
 
 The paper reports 30.11 M parameters and 514.86 G "FLOPs" (mmcv's count, i.e. MACs) per frame.
 """
@@ -59,6 +61,16 @@ def _grid_sampler_macs(input_shape, grid_shape, *args, out_shape=None, **kwargs)
     return 2 * 4 * n * c * int(np.prod(grid_shape[1:-1]))
 
 
+def _embedding_bag_macs(weight_shape, indices_shape, *args, out_shape=None, **kwargs) -> int:
+    """FLOPs (= 2 x MACs) of a weighted embedding_bag sum: one multiply-add per gathered row and channel."""
+    return 2 * int(np.prod(indices_shape)) * weight_shape[1]
+
+
+_SAMPLING_OPS = {torch.ops.aten.grid_sampler_2d: _grid_sampler_macs,
+                 torch.ops.aten._embedding_bag: _embedding_bag_macs,
+                 torch.ops.aten._embedding_bag_forward_only: _embedding_bag_macs}
+
+
 @dataclass
 class MacCount:
     """MACs of one frame.
@@ -66,7 +78,8 @@ class MacCount:
     Attributes:
         total: all counted MACs (``counted + sampling``).
         counted: MACs of the ops torch's counter knows (matmuls, convolutions, ...).
-        sampling: MACs of grid_sample (deformable attention), which the counter does not see.
+        sampling: MACs of deformable attention's sampling (grid_sample or its embedding_bag gather),
+            which the counter does not see.
         per_module: top-level module name -> MACs (sampling included); modules of one class are summed
             (``vehicle_pillars+infrastructure_pillars``; the trunk runs once per side).
     """
@@ -111,7 +124,7 @@ def count_macs(model: nn.Module, frame: CooperativeFrame) -> MacCount:
     # no tensor may require grad (instead of torch.no_grad(), whose parameter inputs the counter's
     # module tracker cannot hook)
     model.requires_grad_(False)
-    counter = FlopCounterMode(display=False, custom_mapping={torch.ops.aten.grid_sampler_2d: _grid_sampler_macs})
+    counter = FlopCounterMode(display=False, custom_mapping=dict(_SAMPLING_OPS))
     try:
         with counter:
             state = model.initial_state()
@@ -123,7 +136,8 @@ def count_macs(model: nn.Module, frame: CooperativeFrame) -> MacCount:
     counts = counter.get_flop_counts()
     root = "Global"
     total_flops = sum(counts.get(root, {}).values())
-    sampling = sum(v for k, v in counts.get(root, {}).items() if "grid_sampler" in str(k))
+    sampling = sum(v for k, v in counts.get(root, {}).items()
+                   if any(str(k).split(".")[-1] == str(op).split(".")[-1] for op in _SAMPLING_OPS))
     # step() is not forward(), so the counter names top-level modules by class: map back to attributes
     names: dict[str, list[str]] = {}
     for attr, child in model.named_children():

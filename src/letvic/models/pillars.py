@@ -151,23 +151,33 @@ class PillarEncoder(nn.Module):
         return torch.cat([raw, to_mean, to_centre], dim=1)
 
     def pillar_features(self, pillars: Pillars) -> Tensor:
-        """(P, C) pillar features: Linear -> BatchNorm1d -> ReLU -> max over each pillar's points."""
+        """(P, C) pillar features: Linear -> BatchNorm1d -> ReLU -> max over each pillar's points.
+
+        Computed as ReLU(max(BN(Linear(x)))), the same value (ReLU is monotone) with the ReLU on P rows
+        instead of N points; in eval mode the BatchNorm is folded into the Linear (one matmul).
+        """
         c = self.cfg.out_channels
         if pillars.points.shape[0] == 0:
             return self.linear.weight.new_zeros(0, c)
-        x = self.linear(self.decorate(pillars))
-        if self.training and x.shape[0] < 2:  # batch statistics undefined: use the running ones
-            x = F.batch_norm(x, self.norm.running_mean, self.norm.running_var, self.norm.weight, self.norm.bias,
-                             training=False, eps=self.norm.eps)
+        decorated = self.decorate(pillars)
+        bn = self.norm
+        if not bn.training:  # running statistics: fold them into the linear map
+            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+            x = F.linear(decorated, self.linear.weight * scale.unsqueeze(1), bn.bias - bn.running_mean * scale)
+        elif decorated.shape[0] < 2:  # batch statistics undefined: use the running ones
+            x = F.batch_norm(self.linear(decorated), bn.running_mean, bn.running_var, bn.weight, bn.bias,
+                             training=False, eps=bn.eps)
         else:
-            x = self.norm(x)
-        x = F.relu(x)
+            x = bn(self.linear(decorated))
         out = x.new_zeros(pillars.num_pillars, c)
         index = pillars.pillar_of_point.unsqueeze(1).expand(-1, c)
-        return out.scatter_reduce(0, index, x, reduce="amax", include_self=False)
+        return F.relu(out.scatter_reduce(0, index, x, reduce="amax", include_self=False))
 
     def forward(self, points: list[Tensor], generator: torch.Generator | None = None) -> Tensor:
         """Points of B sweeps -> (B, C, H, W) canvas on ``cfg.grid``; empty pillars are zero.
+
+        On CPU the canvas is channels-last in memory (it is built as (B, H, W, C); see
+        :class:`letvic.models.trunk.BEVTrunk`), elsewhere contiguous NCHW.
 
         Args:
             points: B tensors (N_b, >= 4): x, y, z (metres, this side's LiDAR frame), intensity.
@@ -180,4 +190,5 @@ class PillarEncoder(nn.Module):
         canvas = feats.new_zeros(len(points) * g.height * g.width, c)
         flat = (pillars.batch * g.height + pillars.row) * g.width + pillars.col
         canvas = canvas.index_put((flat,), feats)
-        return canvas.view(len(points), g.height, g.width, c).permute(0, 3, 1, 2).contiguous()
+        layout = torch.channels_last if canvas.device.type == "cpu" else torch.contiguous_format
+        return canvas.view(len(points), g.height, g.width, c).permute(0, 3, 1, 2).contiguous(memory_format=layout)

@@ -10,6 +10,7 @@ convs on the last output ("on_output"). Paper preset: canvas 512^2 x 64 -> 4 lev
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -72,7 +73,14 @@ class FPN(nn.Module):
 
 
 class BEVTrunk(nn.Module):
-    """SECOND + FPN. forward(canvas (B, C_in, H, W)) -> ``cfg.num_levels`` maps (B, fpn_channels, H_l, W_l)."""
+    """SECOND + FPN. forward(canvas (B, C_in, H, W)) -> ``cfg.num_levels`` maps (B, fpn_channels, H_l, W_l).
+
+    On CPU the canvas is run channels-last (NHWC): oneDNN's convolutions then skip a layout reorder of
+    every input and output (inference of the `small` trunk about 20 % faster on the 2-core benchmark
+    host, ``benchmarks/profile_inference.py``), and the maps come out channels-last, which the BEV
+    encoder flattens without a copy. Same values; callers must not assume a contiguous NCHW layout
+    (use ``reshape``, not ``view``).
+    """
 
     def __init__(self, cfg: TrunkConfig, in_channels: int) -> None:
         super().__init__()
@@ -85,4 +93,6 @@ class BEVTrunk(nn.Module):
         return self.cfg.num_levels
 
     def forward(self, canvas: Tensor) -> list[Tensor]:
+        if canvas.device.type == "cpu":
+            canvas = canvas.contiguous(memory_format=torch.channels_last)
         return self.neck(self.backbone(canvas))

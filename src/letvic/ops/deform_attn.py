@@ -16,16 +16,25 @@ Conventions (shared by both implementations):
 - ``attention_weights`` (B, Q, M, L, P): used as given (normalise them before the call).
 - Result (B, Q, M * D), head-major: channels ``m * D : (m + 1) * D`` are head ``m``.
 
-Two implementations with one signature:
+Three implementations with one signature:
 
 - :func:`ms_deform_attn_reference`: samples every level for every query, stacks them and weights the
   stack. Simple, but it materialises ``B * M * D * Q * L * P`` values several times (about 8 GB for
   one paper-size VIC cross-attention call).
-- :func:`ms_deform_attn` (the one to use): accumulates level by level and processes queries in chunks,
-  so its temporaries are ``B * M * D * query_chunk * P``. With autograd on, each chunk is
+- :func:`ms_deform_attn_gather`: the bilinear corners of every sample become rows of one table (all
+  levels, each padded with zeros: 1 row / column before, 2 after), and one ``embedding_bag`` call sums
+  each (query, head)'s ``L * P * 4`` rows weighted by attention weight x bilinear weight, without
+  materialising the samples. On CPU its forward is about 3x faster than ``grid_sample`` + weighting
+  (``benchmarks/bench_deform_attn.py``); its backward (``embedding_bag``'s sort-based dense gradient)
+  is slower, so it serves inference.
+- :func:`ms_deform_attn_grid`: samples level by level with ``grid_sample`` and processes queries in
+  chunks, so its temporaries are ``B * M * D * query_chunk * P``. With autograd on, each chunk is
   recomputed in the backward pass (activation checkpointing), so training memory stays bounded too.
-  float16 / bfloat16 inputs (autocast) are sampled in float32 (sub-pixel positions on a 256-cell map
-  need more than bfloat16's 8 mantissa bits) and the result is returned in the value's dtype.
+
+:func:`ms_deform_attn` (the one to call) runs the gather path on CPU without autograd and the grid path
+otherwise (training, and CUDA, where ``grid_sample`` is one fused kernel). float16 / bfloat16 inputs
+(autocast) are sampled in float32 by both (sub-pixel positions on a 256-cell map need more than
+bfloat16's 8 mantissa bits) and the result is returned in the value's dtype.
 """
 
 from __future__ import annotations
@@ -121,7 +130,32 @@ def _chunk_forward(level_maps: tuple[Tensor, ...], locations: Tensor, weights: T
 
 def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
                    attention_weights: Tensor, query_chunk: int | None = None) -> Tensor:
-    """Memory-bounded multi-scale deformable attention: level-by-level accumulation, query chunks.
+    """Multi-scale deformable attention, the implementation chosen for the call.
+
+    On CPU without autograd (inference, or inputs that need no gradient) :func:`ms_deform_attn_gather`;
+    otherwise :func:`ms_deform_attn_grid`. Same contract and result as :func:`ms_deform_attn_reference`
+    (see the module docstring).
+
+    Args:
+        value: (B, S, M, D).
+        spatial_shapes: (L, 2) long, (H_l, W_l).
+        sampling_locations: (B, Q, M, L, P, 2) normalised (x, y); 0 / 1 = outer map edges.
+        attention_weights: (B, Q, M, L, P).
+        query_chunk: queries per chunk (None: all at once).
+
+    Returns:
+        (B, Q, M * D).
+    """
+    needs_grad = torch.is_grad_enabled() and (
+        value.requires_grad or sampling_locations.requires_grad or attention_weights.requires_grad)
+    if not needs_grad and value.device.type == "cpu":
+        return ms_deform_attn_gather(value, spatial_shapes, sampling_locations, attention_weights, query_chunk)
+    return ms_deform_attn_grid(value, spatial_shapes, sampling_locations, attention_weights, query_chunk)
+
+
+def ms_deform_attn_grid(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
+                        attention_weights: Tensor, query_chunk: int | None = None) -> Tensor:
+    """Memory-bounded multi-scale deformable attention: ``grid_sample`` level by level, query chunks.
 
     Same contract and result as :func:`ms_deform_attn_reference` (see the module docstring).
 
@@ -140,15 +174,15 @@ def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Te
     if value.dtype in (torch.float16, torch.bfloat16):
         # Low precision cannot hold sub-pixel positions on large maps: sample in float32, return as given.
         with torch.autocast(device_type=value.device.type, enabled=False):
-            out = ms_deform_attn(value.float(), spatial_shapes, sampling_locations.float(),
-                                 attention_weights.float(), query_chunk)
+            out = ms_deform_attn_grid(value.float(), spatial_shapes, sampling_locations.float(),
+                                      attention_weights.float(), query_chunk)
         return out.to(value.dtype)
     b, _, m, d = value.shape
     q = sampling_locations.shape[1]
-    level_maps = tuple(_level_maps(value, spatial_shapes))
-    chunk = q if query_chunk is None or query_chunk <= 0 else min(int(query_chunk), q)
     if q == 0:
         return value.new_zeros((b, 0, m * d))
+    level_maps = tuple(_level_maps(value, spatial_shapes))
+    chunk = q if query_chunk is None or query_chunk <= 0 else min(int(query_chunk), q)
     use_ckpt = torch.is_grad_enabled() and chunk < q and (
         value.requires_grad or sampling_locations.requires_grad or attention_weights.requires_grad)
     parts = []
@@ -161,3 +195,93 @@ def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Te
             parts.append(_chunk_forward(level_maps, loc, w))
     out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)  # (B*M, D, Q)
     return out.view(b, m, d, q).permute(0, 3, 1, 2).reshape(b, q, m * d)
+
+
+def _padded_table(value: Tensor, spatial_shapes: Tensor) -> tuple[Tensor, list[int], list[int]]:
+    """(B, S, M, D) -> rows (B * M * S_pad, D) of every level padded with zeros (1 before, 2 after
+    each row and column), the level's first row in the padded block and its padded width."""
+    b, _, m, d = value.shape
+    shapes = [(int(h), int(w)) for h, w in spatial_shapes.tolist()]
+    blocks, starts, widths, start = [], [], [], 0
+    for v, (h, w) in zip(value.split([h * w for h, w in shapes], dim=1), shapes):
+        padded = F.pad(v.view(b, h, w, m, d).permute(0, 3, 1, 2, 4), (0, 0, 1, 2, 1, 2))  # (B, M, H+3, W+3, D)
+        blocks.append(padded.reshape(b, m, -1, d))
+        starts.append(start)
+        widths.append(w + 3)
+        start += (h + 3) * (w + 3)
+    return torch.cat(blocks, dim=2).reshape(-1, d), starts, widths
+
+
+def _gather(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor, attention_weights: Tensor,
+            query_chunk: int | None) -> Tensor:
+    """:func:`ms_deform_attn_gather` after the shape checks."""
+    b, _, m, d = value.shape
+    _, q, _, n_levels, p, _ = sampling_locations.shape
+    table, starts, widths = _padded_table(value, spatial_shapes)
+    rows_per_map = table.shape[0] // (b * m)
+    dev, dtype = value.device, value.dtype
+    index_dtype = torch.int32 if table.shape[0] + max(widths) + 2 < 2**31 else torch.int64
+    # per (level, point): map size, padded width and the level's first row, along the last dim
+    size_w = spatial_shapes[:, 1].to(device=dev, dtype=dtype).repeat_interleave(p)
+    size_h = spatial_shapes[:, 0].to(device=dev, dtype=dtype).repeat_interleave(p)
+    width = torch.tensor(widths, device=dev, dtype=index_dtype).repeat_interleave(p)
+    first = torch.tensor(starts, device=dev, dtype=index_dtype).repeat_interleave(p)
+    # row of map (b, m) in the table, per (b, 1, m, 1)
+    base = ((torch.arange(b, device=dev, dtype=index_dtype).view(b, 1, 1, 1) * m
+             + torch.arange(m, device=dev, dtype=index_dtype).view(1, 1, m, 1)) * rows_per_map)
+    chunk = q if query_chunk is None or query_chunk <= 0 else min(int(query_chunk), q)
+    parts = []
+    for start in range(0, q, chunk):
+        loc = sampling_locations[:, start:start + chunk].to(dtype)
+        n = loc.shape[1]
+        loc = loc.reshape(b, n, m, n_levels * p, 2)
+        # pixel coordinates (centres at integers), clamped to [-1, size]: beyond that both corners are
+        # padding, so the clamp changes nothing but keeps every corner inside the padded block.
+        x = torch.nan_to_num(loc[..., 0] * size_w - 0.5, nan=-1.0)
+        y = torch.nan_to_num(loc[..., 1] * size_h - 0.5, nan=-1.0)
+        x = torch.minimum(x.clamp(min=-1.0), size_w)
+        y = torch.minimum(y.clamp(min=-1.0), size_h)
+        x0, y0 = x.floor(), y.floor()
+        fx, fy = x - x0, y - y0
+        top_left = base + first + (y0.to(index_dtype) + 1) * width + x0.to(index_dtype) + 1  # (B, n, M, L * P)
+        w = attention_weights[:, start:start + chunk].to(dtype).reshape(b, n, m, n_levels * p)
+        w_bottom = w * fy
+        w_top = w - w_bottom
+        # a bag's rows in any order: corner-major (B, n, M, 4, L * P) keeps every copy contiguous
+        rows = torch.stack([top_left, top_left + 1, top_left + width, top_left + width + 1], dim=3)
+        weights = torch.stack([w_top - w_top * fx, w_top * fx, w_bottom - w_bottom * fx, w_bottom * fx], dim=3)
+        rows, weights = rows.view(b * n * m, -1), weights.view(b * n * m, -1)
+        out = F.embedding_bag(rows, table, per_sample_weights=weights, mode="sum")  # (B * n * M, D)
+        parts.append(out.view(b, n, m * d))
+    return parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+
+
+def ms_deform_attn_gather(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
+                          attention_weights: Tensor, query_chunk: int | None = None) -> Tensor:
+    """Multi-scale deformable attention as one weighted row gather (``embedding_bag``) per query chunk.
+
+    Same contract and result as :func:`ms_deform_attn_reference` (see the module docstring); what
+    :func:`ms_deform_attn` runs on CPU without autograd. Differentiable (the gradient of value through
+    ``embedding_bag``'s dense backward, of locations and weights through the per-sample weights), but
+    slower to train than the ``grid_sample`` path. NaN locations read zeros.
+
+    Args:
+        value: (B, S, M, D).
+        spatial_shapes: (L, 2) long, (H_l, W_l).
+        sampling_locations: (B, Q, M, L, P, 2) normalised (x, y); 0 / 1 = outer map edges.
+        attention_weights: (B, Q, M, L, P).
+        query_chunk: queries per chunk (None: all at once); the temporaries are
+            ``B * M * query_chunk * L * P * 4`` indices and weights.
+
+    Returns:
+        (B, Q, M * D), in the value's dtype (float16 / bfloat16 sampled in float32).
+    """
+    _check_shapes(value, spatial_shapes, sampling_locations, attention_weights)
+    if value.dtype in (torch.float16, torch.bfloat16):
+        with torch.autocast(device_type=value.device.type, enabled=False):
+            out = _gather(value.float(), spatial_shapes, sampling_locations.float(), attention_weights.float(),
+                          query_chunk)
+        return out.to(value.dtype)
+    if sampling_locations.shape[1] == 0:
+        return value.new_zeros((value.shape[0], 0, value.shape[2] * value.shape[3]))
+    return _gather(value, spatial_shapes, sampling_locations, attention_weights, query_chunk)

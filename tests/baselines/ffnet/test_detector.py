@@ -81,7 +81,8 @@ def test_missing_infrastructure_frame_is_vehicle_only(val):
     assert torch.equal(model.fused_map(inputs), expected) and model.last_message is None
     # the same path as an infrastructure map that covers nothing
     zeros = torch.zeros_like(veh)
-    assert torch.allclose(expected, model.fusion(veh, zeros, torch.zeros_like(veh[:, :1])))
+    # (a different convolution input layout on CPU - channels-last maps with NCHW zeros - so not bit-equal)
+    torch.testing.assert_close(expected, model.fusion(veh, zeros, torch.zeros_like(veh[:, :1])), atol=1e-6, rtol=1e-5)
     assert len(model.detect(frame)) >= 0
     loss = FFNet(preset("tiny")).loss(frame)  # trains on it too
     assert torch.isfinite(loss.total)
