@@ -355,7 +355,8 @@ def small() -> ModelConfig:
         # the tracking stage's label assignment (docs/training.md "Round 10")
         loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
         # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
-        # "Round 10", "Round 11", "Session 14"; LET-VIC's checkpoint gates its refresh from a 2 m floor)
+        # "Round 10", "Round 11", "Session 14"; LET-VIC's checkpoint gates its refresh from a 2 m floor, LET-V's
+        # keeps a track through 8 misses)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
                                 refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2,
