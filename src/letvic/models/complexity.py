@@ -6,7 +6,8 @@ counter has no formula for ``grid_sample``, the sampling core of deformable atte
 here (4 bilinear taps per output value and channel = 4 MACs) and reported separately as
 ``sampling_macs``. The CPU inference path samples with a weighted ``embedding_bag`` instead
 (:func:`letvic.ops.deform_attn.ms_deform_attn_gather`: one row of D channels per bilinear corner), counted
-as one MAC per row and channel - the same 4 MACs per sample and channel. Element-wise work (activations, norms, softmax) is not counted, as in mmcv.
+as one MAC per row and channel - the same 4 MACs per sample and channel. Element-wise work (activations,
+norms, softmax) is not counted, as in mmcv.
 
 The paper reports 30.11 M parameters and 514.86 G "FLOPs" (mmcv's count, i.e. MACs) per frame.
 """
@@ -136,8 +137,8 @@ def count_macs(model: nn.Module, frame: CooperativeFrame) -> MacCount:
     counts = counter.get_flop_counts()
     root = "Global"
     total_flops = sum(counts.get(root, {}).values())
-    sampling = sum(v for k, v in counts.get(root, {}).items()
-                   if any(str(k).split(".")[-1] == str(op).split(".")[-1] for op in _SAMPLING_OPS))
+    sampling_names = {str(op).split(".")[-1] for op in _SAMPLING_OPS}
+    sampling = sum(v for k, v in counts.get(root, {}).items() if str(k).split(".")[-1] in sampling_names)
     # step() is not forward(), so the counter names top-level modules by class: map back to attributes
     names: dict[str, list[str]] = {}
     for attr, child in model.named_children():
