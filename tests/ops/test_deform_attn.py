@@ -137,6 +137,9 @@ def test_zero_queries():
     gen = torch.Generator().manual_seed(5)
     value, shapes, loc, weights = make_inputs(gen, q=0)
     assert ms_deform_attn(value, shapes, loc, weights, query_chunk=4).shape == (2, 0, 6)
+    for fn in (ms_deform_attn_grid, ms_deform_attn_gather):
+        out = fn(value.bfloat16(), shapes, loc, weights, query_chunk=4)
+        assert out.shape == (2, 0, 6) and out.dtype == torch.bfloat16
 
 
 def test_low_precision_value_sampled_in_float32():

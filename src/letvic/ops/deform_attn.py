@@ -217,6 +217,8 @@ def _gather(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor, a
     """:func:`ms_deform_attn_gather` after the shape checks."""
     b, _, m, d = value.shape
     _, q, _, n_levels, p, _ = sampling_locations.shape
+    if q == 0:
+        return value.new_zeros((b, 0, m * d))
     table, starts, widths = _padded_table(value, spatial_shapes)
     rows_per_map = table.shape[0] // (b * m)
     dev, dtype = value.device, value.dtype
@@ -282,6 +284,4 @@ def ms_deform_attn_gather(value: Tensor, spatial_shapes: Tensor, sampling_locati
             out = _gather(value.float(), spatial_shapes, sampling_locations.float(), attention_weights.float(),
                           query_chunk)
         return out.to(value.dtype)
-    if sampling_locations.shape[1] == 0:
-        return value.new_zeros((value.shape[0], 0, value.shape[2] * value.shape[3]))
     return _gather(value, spatial_shapes, sampling_locations, attention_weights, query_chunk)
