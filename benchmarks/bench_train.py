@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import tempfile
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ import torch.multiprocessing as mp
 
 from letvic.engine.run_log import read_log
 from letvic.engine.trainer import TrainConfig, train
+from letvic.runtime.launch import free_loopback_port
 
 
 def _worker(rank: int, nproc: int, port: int, data: str, out: str, cfg: TrainConfig) -> None:
@@ -43,12 +43,6 @@ def _worker(rank: int, nproc: int, port: int, data: str, out: str, cfg: TrainCon
         train(data, out, cfg, progress=False)
     finally:
         shutdown_distributed()
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def main() -> None:
@@ -82,7 +76,7 @@ def main() -> None:
         if args.nproc == 1:
             train(data, run, cfg, progress=False)
         else:
-            mp.start_processes(_worker, args=(args.nproc, _free_port(), str(data), str(run), cfg), nprocs=args.nproc,
+            mp.start_processes(_worker, args=(args.nproc, free_loopback_port(), str(data), str(run), cfg), nprocs=args.nproc,
                                start_method="spawn")
         wall = time.perf_counter() - t0
         recs = [r for r in read_log(run / "log.jsonl") if r["kind"] == "train"]

@@ -1,7 +1,6 @@
 """Training engine on the bundled fixture: CLI run, checkpoint round trip, exact resume, DDP on gloo."""
 
 import os
-import socket
 from pathlib import Path
 
 import pytest
@@ -15,6 +14,7 @@ from letvic.engine.run_log import read_log
 from letvic.engine.trainer import TrainConfig, load_model, train
 from letvic.models.letvic import LETVIC
 from letvic.models.lifecycle import Lifecycle
+from letvic.runtime.launch import free_loopback_port
 from letvic.data.spd_reader import SPDDataset
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "spd_mini"
@@ -91,16 +91,10 @@ def _ddp_worker(rank: int, port: int, out: str, queue) -> None:
         shutdown_distributed()
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_ddp_two_processes_train_the_same_weights(tmp_path):
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    port = _free_port()
+    port = free_loopback_port()
     procs = [ctx.Process(target=_ddp_worker, args=(r, port, str(tmp_path / "ddp"), queue)) for r in range(2)]
     for p in procs:
         p.start()

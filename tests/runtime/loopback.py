@@ -3,7 +3,6 @@ of the fault tests."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -13,6 +12,7 @@ from letvic.runtime.faults import FaultPlan, FaultyLink
 from letvic.runtime.figures import RoadsideReport, VehicleReport
 from letvic.runtime.guard import GuardConfig, MessageGuard
 from letvic.runtime.keys import SigningKey
+from letvic.runtime.launch import free_loopback_port as free_port
 from letvic.runtime.message import model_id
 from letvic.runtime.replay import ReplayClock, ReplaySchedule
 from letvic.runtime.roadside import run_roadside
@@ -20,12 +20,6 @@ from letvic.runtime.split import roadside_shapes
 from letvic.runtime.tracker import VehicleTracker
 from letvic.runtime.transport import Endpoints, Inbox, Publisher, Subscriber, open_session
 from letvic.runtime.vehicle import VehicleLoop
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass
