@@ -37,3 +37,31 @@ def test_only_tracking_keys_can_be_overridden(checkpoint):
         with_tracking_overrides(load_model(checkpoint), ["decoder.num_queries=10"])
     with pytest.raises(ConfigError):
         with_tracking_overrides(load_model(checkpoint), ["tracking.nope=1"])
+
+
+def test_more_classes_per_box_in_the_detection_file(checkpoint, tmp_path):
+    """``tracking.detection_classes=2``: the same boxes again under a second class; tracks unchanged."""
+    import numpy as np
+
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.engine.inference import track_dataset
+
+    runs = {}
+    for c in (1, 2):
+        model = with_tracking_overrides(load_model(checkpoint), [f"tracking.detection_classes={c}"])
+        runs[c] = track_dataset(model, SPDDataset(FIXTURE, split="val"), progress=False, min_detection_score=0.0)
+    for t1, t2 in zip(runs[1].tracking, runs[2].tracking):
+        assert np.array_equal(t1.score, t2.score) and list(t1.class_name) == list(t2.class_name)
+    for d1, d2 in zip(runs[1].detection, runs[2].detection):
+        assert len(d2.score) == min(2 * len(d1.score), 300)
+        places = {}
+        for xyz, name in zip(map(tuple, d2.boxes.center), d2.class_name):
+            places.setdefault(xyz, []).append(name)
+        assert all(len(names) == len(set(names)) for names in places.values())  # one box, distinct classes
+        top = [(xyz, name) for xyz, name in zip(map(tuple, d1.boxes.center), d1.class_name)]
+        assert all(name in places.get(xyz, []) for xyz, name in top[: len(top) // 2])  # the reported classes stay
+    with pytest.raises(ConfigError, match="detection_classes"):
+        with_tracking_overrides(load_model(checkpoint), ["tracking.detection_classes=0"])
+    out = tmp_path / "r.json"  # the command line takes it too
+    assert main(["track", "--checkpoint", str(checkpoint), "--data", str(FIXTURE), "--split", "val", "--out", str(out),
+                 "--set", "tracking.detection_classes=2", "--no-progress"]) == 0

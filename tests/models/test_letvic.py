@@ -156,6 +156,34 @@ def test_inference_carries_tracks_ids_and_previous_bev(model):
     assert not torch.allclose(o2.bev, o2b.bev, atol=1e-6)
 
 
+def test_detections_with_more_classes_per_query(model):
+    """``classes_per_query`` 2: each box also under its next most probable class, at that probability; the
+    duplicate removal and the cut run over all (box, class) candidates; the reported classes come first."""
+    model.eval()
+    with torch.no_grad():
+        out = model.step(_frame(0.0), model.initial_state(), Lifecycle(TrackingConfig(birth_score=0.0)))
+    classes = ("car", "pedestrian", "bicycle")
+    boxes = torch.zeros(3, 9)
+    boxes[:, 3:5] = 2.0
+    boxes[1, 0] = boxes[2, 0] = 10.0  # queries 1 and 2 on one object (0.8 m apart), query 0 elsewhere
+    boxes[2, 1] = 0.8
+    probs = torch.tensor([[0.9, 0.05, 0.3], [0.2, 0.1, 0.6], [0.1, 0.5, 0.45]])
+    out = replace(out, boxes=boxes, class_probs=probs, scores=torch.tensor([0.9, 0.6, 0.5]),
+                  labels=torch.tensor([0, 2, 1]))
+    one = out.detections(classes, min_score=0.0)
+    assert list(one.class_names) == ["car", "bicycle", "pedestrian"] and np.allclose(one.scores, [0.9, 0.6, 0.5])
+    two = out.detections(classes, min_score=0.0, classes_per_query=2)
+    assert list(two.class_names) == ["car", "bicycle", "pedestrian", "bicycle", "bicycle", "car"]
+    assert np.allclose(two.scores, [0.9, 0.6, 0.5, 0.45, 0.3, 0.2])
+    assert np.allclose(two.boxes.center[:, 0], [0, 10, 10, 10, 0, 10])
+    # query 2's bicycle hypothesis (0.45) lies within 0.5 x sqrt(2 x 2) m of query 1's bicycle (0.6): a duplicate
+    dedup = out.detections(classes, min_score=0.25, duplicate_radius=0.5, classes_per_query=2)
+    assert list(dedup.class_names) == ["car", "bicycle", "pedestrian", "bicycle"]
+    assert np.allclose(dedup.scores, [0.9, 0.6, 0.5, 0.3])
+    assert len(out.detections(classes, min_score=0.0, max_boxes=4, classes_per_query=3)) == 4
+    assert len(out.detections(classes, min_score=0.0, classes_per_query=10)) == 9  # at most K classes each
+
+
 class _RefreshFirstTrack:
     """The lifecycle, then track 0 takes detect query ``source``'s box (as ``refresh_radius`` would)."""
 

@@ -206,6 +206,28 @@ def test_simulate_writes_a_dataset_and_summary(tmp_path):
     assert prov["summary"]["frames"] == 15
 
 
+def test_extra_train_sequences_keep_the_preset_scenes_and_split(tmp_path):
+    """The extra sequences all go to train; the first ``sequences`` keep their files and their split."""
+    import json
+
+    base = simulate(tmp_path / "base", tiny(sequences=3), progress=False)
+    more = simulate(tmp_path / "more", tiny(sequences=3, extra_train_sequences=2), progress=False)
+    assert more.sequences == 5 and more.frames == 25
+    assert more.split.val == base.split.val and more.split.test == base.split.test
+    assert set(more.split.train) == set(base.split.train) | {"0003", "0004"}
+    split_file = json.loads((tmp_path / "more" / "cooperative-split-data-spd.json").read_text())
+    assert sorted(split_file["batch_split"]["train"]) == sorted(more.split.train)
+    a, b = SPDDataset(tmp_path / "base"), SPDDataset(tmp_path / "more")
+    assert len(b) == len(a) + 10
+    for i in range(len(a)):  # the same scenes: same points and boxes (one machine, one run: exact)
+        fa, fb = a.get(i), b.get(i)
+        assert fa.frame_id == fb.frame_id
+        assert np.array_equal(fa.vehicle.points, fb.vehicle.points)
+        assert np.array_equal(fa.gt.boxes.center, fb.gt.boxes.center)
+    with pytest.raises(ConfigError, match="extra_train_sequences"):
+        SimConfig(extra_train_sequences=-1)
+
+
 def test_split_shares():
     split = make_split([f"{i:04d}" for i in range(20)], (0.6, 0.2, 0.2), seed=0)
     assert (len(split.train), len(split.val), len(split.test)) == (12, 4, 4)
@@ -238,6 +260,14 @@ def test_simulate_command(tmp_path, capsys):
     assert (tmp_path / "out" / "cooperative" / "data_info.json").is_file()
     rc = main(["simulate", str(tmp_path / "bad"), "--phase-max-ms", "500", "--no-progress"])
     assert rc == 1
+    import argparse
+
+    from letvic.commands.simulate import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    cfg = config_from_args(parser.parse_args(["out", "--preset", "benchmark", "--extra-train-sequences", "40"]))
+    assert (cfg.sequences, cfg.extra_train_sequences) == (20, 40)
 
 
 def test_inspect_shows_the_planted_error_and_the_offset_effect(tmp_path):

@@ -77,4 +77,5 @@ class LETVICDetector(nn.Module):
         out = self.model.step(frame, self.state, self._lifecycle)
         self.state = out.state
         cfg = self.model.cfg
-        return out.detections(cfg.classes, self.min_score, self.max_boxes, cfg.tracking.duplicate_radius)
+        return out.detections(cfg.classes, self.min_score, self.max_boxes, cfg.tracking.duplicate_radius,
+                              cfg.tracking.detection_classes)

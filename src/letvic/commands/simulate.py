@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", choices=PRESETS, default="demo",
                         help="demo: 3 x 6 s (quick); benchmark: 20 x 12 s (CPU training); sparse: 5 Hz, less overlap")
     parser.add_argument("--sequences", type=number(int, at_least=1), default=None, metavar="N", help="number of sequences")
+    parser.add_argument("--extra-train-sequences", type=number(int, at_least=0), default=None, metavar="N",
+                        help="N more sequences after the preset's, all in train; the preset's keep their files and "
+                             "split (a larger training set scored on the same val / test scenes)")
     parser.add_argument("--seconds", type=number(float, above=0), default=None, metavar="T", help="length of each sequence (s)")
     parser.add_argument("--seed", type=number(int, at_least=0), default=None, metavar="S", help="master seed (default 0)")
     parser.add_argument("--frame-rate", type=number(float, above=0), default=None, metavar="HZ", help="sweep rate of both sensors")
@@ -49,7 +52,8 @@ def config_from_args(args: argparse.Namespace):
 
     cfg = preset(args.preset)
     changes = {}
-    for flag, name in (("sequences", "sequences"), ("seconds", "seconds"), ("seed", "seed"),
+    for flag, name in (("sequences", "sequences"), ("extra_train_sequences", "extra_train_sequences"),
+                       ("seconds", "seconds"), ("seed", "seed"),
                        ("frame_rate", "frame_rate_hz"), ("calib_error_m", "calib_error_m"),
                        ("calib_error_deg", "calib_error_deg"), ("system_error_fraction", "system_error_fraction"),
                        ("localization_noise_m", "localization_noise_m"), ("min_points", "min_points"),

@@ -220,6 +220,12 @@ class TrackingConfig:
     refreshing detection's, or its own query's) - instead of this frame's argmax (0: off, this frame's
     class, as released; in [0, 1)). A rider read as a bicycle, then a car, then a traffic cone keeps one
     class, so its track is not cut into pieces by the per-class evaluation.
+
+    ``detection_classes``: the detection results file lists each query's box under its reported class and
+    also under its next ``detection_classes - 1`` most probable classes, each scored by its probability (1:
+    its reported class only, as released; :meth:`letvic.models.letvic.StepOutput.detections`). The tracks
+    are unchanged; a box whose class is uncertain (a rider between bicycle and car, a traffic cone between
+    cone and pedestrian) still counts for its true class in the detection metrics, at its lower score.
     """
 
     birth_score: float = 0.4
@@ -239,6 +245,7 @@ class TrackingConfig:
     velocity_gain: float = 0.0
     coasting_report_score: float = 0.0
     class_vote_decay: float = 0.0
+    detection_classes: int = 1
 
 
 @dataclass(frozen=True)
@@ -355,12 +362,13 @@ def small() -> ModelConfig:
         # the tracking stage's label assignment (docs/training.md "Round 10")
         loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
         # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
-        # "Round 10", "Round 11", "Session 14"; LET-VIC's checkpoint gates its refresh from a 2 m floor, LET-V's
-        # keeps a track through 8 misses)
+        # "Round 10", "Round 11", "Session 14", "Session 15"; LET-VIC's checkpoint gates its refresh from a 2 m
+        # floor, LET-V's keeps a track through 8 misses and its class votes decay by 0.95; both list each box under
+        # its best two classes in the detection file)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
                                 refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2,
-                                class_vote_decay=0.5, coasting_report_score=0.3),
+                                class_vote_decay=0.8, coasting_report_score=0.3, detection_classes=2),
     )
 
 

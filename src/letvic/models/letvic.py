@@ -55,6 +55,8 @@ class StepOutput:
         is_track: (N,) bool, query came from the incoming state.
         scores: (N,) float max class probability (last layer). labels: (N,) long.
         boxes: (N, 9) decoded box tensor of the last layer (vehicle LiDAR frame).
+        class_probs: (N, K) class probabilities of the box each query reports (a refreshed track's: its
+            refreshing detection's), last layer.
         report: (N,) bool, reported by the assigner.
         assignment: the assigner's full decision.
         state: the next frame's :class:`TrackState` (tracks + this frame's BEV, pose, time).
@@ -69,6 +71,7 @@ class StepOutput:
     scores: Tensor
     labels: Tensor
     boxes: Tensor
+    class_probs: Tensor
     report: Tensor
     assignment: IdentityAssignment
     state: TrackState
@@ -85,17 +88,31 @@ class StepOutput:
         )
 
     def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None,
-                   duplicate_radius: float = 0.0) -> Detections:
+                   duplicate_radius: float = 0.0, classes_per_query: int = 1) -> Detections:
         """Every query's last-layer box as a detection (best ``max_boxes`` scoring >= ``min_score``), with
-        centre-distance duplicates removed when ``duplicate_radius`` > 0 (:mod:`letvic.models.duplicates`)."""
-        scores = self.scores.detach().float()
+        centre-distance duplicates removed when ``duplicate_radius`` > 0 (:mod:`letvic.models.duplicates`).
+
+        With ``classes_per_query`` c > 1 each box is also a candidate under its c - 1 next most probable
+        classes, scored by their probabilities (``class_probs``), beside its own (reported) class and score;
+        the duplicate removal and the ``max_boxes`` cut then run over all (box, class) candidates (DETR3D's
+        NMS-free decoding takes its top scores over query x class pairs the same way)."""
+        scores, labels = self.scores.detach().float(), self.labels
+        source = torch.arange(len(scores), device=scores.device)  # the query whose box each candidate is
+        extra = min(classes_per_query, self.class_probs.shape[1]) - 1
+        if extra > 0 and len(scores):
+            other = self.class_probs.detach().float().scatter(1, labels[:, None], -1.0)  # not its own class
+            more_scores, more_labels = other.topk(extra, dim=1)  # (N, extra)
+            scores = torch.cat([scores, more_scores.flatten()])
+            labels = torch.cat([labels, more_labels.flatten()])
+            source = torch.cat([source, source.repeat_interleave(extra)])
         order = torch.argsort(scores, descending=True)
         order = order[scores[order] >= min_score]
         if duplicate_radius > 0:
-            order = order[suppress_duplicates(self.boxes[order], self.labels[order], scores[order], duplicate_radius)]
+            order = order[suppress_duplicates(self.boxes[source[order]], labels[order], scores[order],
+                                              duplicate_radius)]
         order = order[:max_boxes]
-        return Detections(tensor_to_boxes(self.boxes[order].float(), "vehicle_lidar"),
-                          _class_names(self.labels[order], classes), scores[order].cpu().numpy())
+        return Detections(tensor_to_boxes(self.boxes[source[order]].float(), "vehicle_lidar"),
+                          _class_names(labels[order], classes), scores[order].cpu().numpy())
 
 
 def _class_names(labels: Tensor, classes: tuple[str, ...]) -> np.ndarray:
@@ -296,8 +313,10 @@ class LETVIC(nn.Module):
         # ---- the one place where training and inference differ: who assigns identities ----
         assignment = assigner.assign(candidates, inputs.gt)
         last_ref = dec.references[-1]
+        class_probs = probs
         if assignment.box_from is not None:  # refreshed tracks report (and carry on) a detect query's box
             boxes = boxes[assignment.box_from]
+            class_probs = probs[assignment.box_from]
             last_ref = last_ref[:, assignment.box_from]
             candidates = replace(candidates, boxes=boxes)
         if assignment.scores is not None:  # scores confirmed by a refreshing detection
@@ -328,4 +347,4 @@ class LETVIC(nn.Module):
                             timestamp=inputs.timestamp)
         return StepOutput(class_logits=logits, box_codes=codes, references=dec.references[:, 0].float(),
                           query_ids=assignment.ids, is_track=is_track, scores=scores, labels=labels, boxes=boxes,
-                          report=assignment.report, assignment=assignment, state=new_state, bev=bev.float())
+                          class_probs=class_probs, report=assignment.report, assignment=assignment, state=new_state, bev=bev.float())

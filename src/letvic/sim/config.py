@@ -137,6 +137,11 @@ class SimConfig:
         frame_rate_hz: sweep rate of both sensors (Hz).
         seed: master seed; the whole dataset is a function of (config, seed).
         split_fractions: (train, val, test) shares of the sequences (by sequence).
+        extra_train_sequences: this many more sequences, simulated after the ``sequences`` ones and all put in
+            train. The first ``sequences`` are the same files with the same split as a dataset without them
+            (sequence i depends only on (seed, i)), so a larger training set keeps the val and test scenes of
+            its preset: ``--preset benchmark --extra-train-sequences 40`` trains on 52 sequences and is scored
+            on the benchmark's 4 val sequences.
         vehicle_lidar, infrastructure_lidar: the two sensors.
         infra_phase_max_s: the infrastructure clock lags the vehicle clock by a per-sequence phase
             drawn uniformly in [0, infra_phase_max_s] (seconds).
@@ -177,6 +182,7 @@ class SimConfig:
     frame_rate_hz: float = 10.0
     seed: int = 0
     split_fractions: tuple[float, float, float] = (0.6, 0.2, 0.2)
+    extra_train_sequences: int = 0
     vehicle_lidar: LidarConfig = field(default_factory=_vehicle_lidar)
     infrastructure_lidar: LidarConfig = field(default_factory=_infrastructure_lidar)
     infra_phase_max_s: float = 0.06
@@ -214,6 +220,9 @@ class SimConfig:
         check_numbers(self)
         if not 1 <= self.sequences <= MAX_SEQUENCES:
             raise ConfigError(f"sequences must be in [1, {MAX_SEQUENCES}], got {self.sequences}")
+        if not 0 <= self.extra_train_sequences <= MAX_SEQUENCES - self.sequences:
+            raise ConfigError(f"extra_train_sequences must be in [0, {MAX_SEQUENCES - self.sequences}] "
+                              f"(sequences + extra_train_sequences <= {MAX_SEQUENCES}), got {self.extra_train_sequences}")
         if self.seed < 0:
             raise ConfigError(f"seed must be >= 0, got {self.seed}")
         if not 0 < self.seconds <= MAX_SEQUENCE_SECONDS:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -327,10 +327,11 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
 
     start = time.perf_counter()
     n_frames = config.frames_per_sequence
-    if INFRA_FRAME_ID_BASE + config.sequences * n_frames > 999999:
+    n_sequences = config.sequences + config.extra_train_sequences
+    if INFRA_FRAME_ID_BASE + n_sequences * n_frames > 999999:
         from letvic.errors import ConfigError
 
-        raise ConfigError(f"{config.sequences} sequences x {n_frames} frames exceed the 6-digit SPD frame ids")
+        raise ConfigError(f"{n_sequences} sequences x {n_frames} frames exceed the 6-digit SPD frame ids")
     books = {k: TrackIdBook() for k in ("veh", "inf", "coop")}
     writer = SPDWriter(out_dir, pcd_encoding=pcd_encoding)
     veh_pts: list[int] = []
@@ -339,8 +340,8 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
     coop_frames: list[bool] = []
     counts = {"veh": 0, "inf": 0, "veh_inf": 0}
     ids = []
-    bar = tqdm(total=config.sequences * n_frames, unit="pair", desc="simulate", disable=not progress)
-    for i in range(config.sequences):
+    bar = tqdm(total=n_sequences * n_frames, unit="pair", desc="simulate", disable=not progress)
+    for i in range(n_sequences):
         seq = simulate_sequence(config, i, i * n_frames, INFRA_FRAME_ID_BASE + i * n_frames, books,
                                 on_frame=lambda: bar.update(1))
         writer.add_sequence(seq.record)
@@ -352,11 +353,12 @@ def simulate(out_dir: str | Path, config: SimConfig, progress: bool = True, pcd_
         for k, v in seq.from_side_counts.items():
             counts[k] += v
     bar.close()
-    split = make_split(ids, config.split_fractions, config.seed)
+    split = make_split(ids[: config.sequences], config.split_fractions, config.seed)
+    split = replace(split, train=sorted(split.train + ids[config.sequences:]))  # extra_train_sequences
     writer.finish(split)
     total = max(1, sum(counts.values()))
     summary = SimSummary(
-        root=Path(out_dir), sequences=config.sequences, frames=len(coop_n), split=split,
+        root=Path(out_dir), sequences=n_sequences, frames=len(coop_n), split=split,
         objects_per_frame=float(np.mean(coop_n)), vehicle_points_per_frame=float(np.mean(veh_pts)),
         infrastructure_points_per_frame=float(np.mean(inf_pts)), share_only_infrastructure=counts["inf"] / total,
         share_only_vehicle=counts["veh"] / total, share_both=counts["veh_inf"] / total,
