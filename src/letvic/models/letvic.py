@@ -347,4 +347,5 @@ class LETVIC(nn.Module):
                             timestamp=inputs.timestamp)
         return StepOutput(class_logits=logits, box_codes=codes, references=dec.references[:, 0].float(),
                           query_ids=assignment.ids, is_track=is_track, scores=scores, labels=labels, boxes=boxes,
-                          class_probs=class_probs, report=assignment.report, assignment=assignment, state=new_state, bev=bev.float())
+                          class_probs=class_probs, report=assignment.report, assignment=assignment, state=new_state,
+                          bev=bev.float())
