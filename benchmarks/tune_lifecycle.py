@@ -45,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--velocity-gain", help="velocity_gain values in [0, 1] (0: the head's velocity)")
     p.add_argument("--coasting-report", help="coasting_report_score values (0: off)")
     p.add_argument("--class-vote-decay", help="class_vote_decay values in [0, 1) (0: this frame's class)")
+    p.add_argument("--track-classes", help="track_classes values (1: each track under its class only)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -60,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
                               "refresh_from_motion": _values(args.refresh_from_motion),
                               "velocity_gain": _values(args.velocity_gain),
                               "coasting_report_score": _values(args.coasting_report),
-                              "class_vote_decay": _values(args.class_vote_decay)}.items()
+                              "class_vote_decay": _values(args.class_vote_decay),
+                              "track_classes": _values(args.track_classes)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

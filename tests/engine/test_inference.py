@@ -39,6 +39,36 @@ def test_only_tracking_keys_can_be_overridden(checkpoint):
         with_tracking_overrides(load_model(checkpoint), ["tracking.nope=1"])
 
 
+def test_more_classes_per_track_in_the_tracking_file(checkpoint, tmp_path):
+    """``tracking.track_classes=2``: each track also under a second class, ids ``track x K + class``; the
+    detection file and the tracks' own boxes unchanged; the file passes the results reader."""
+    import numpy as np
+
+    from letvic.data.spd_reader import SPDDataset
+    from letvic.engine.inference import track_dataset
+
+    runs = {}
+    for c in (1, 2):
+        model = with_tracking_overrides(load_model(checkpoint), [f"tracking.track_classes={c}",
+                                                                 "tracking.birth_score=0", "tracking.report_score=0"])
+        runs[c] = track_dataset(model, SPDDataset(FIXTURE, split="val"), progress=False)
+    k = len(model.cfg.classes)
+    assert sum(len(t.score) for t in runs[1].tracking) > 0
+    for t1, t2 in zip(runs[1].tracking, runs[2].tracking):
+        assert len(t2.score) == 2 * len(t1.score)
+        ids1, ids2 = np.array(t1.track_id, dtype=np.int64), np.array(t2.track_id, dtype=np.int64)
+        own = {i * k + model.cfg.classes.index(n): n for i, n in zip(ids1.tolist(), t1.class_name)}
+        assert {i: n for i, n in zip(ids2.tolist(), t2.class_name) if i in own} == own  # each track's own class
+        assert len(set(ids2.tolist())) == len(ids2) and set((ids2 // k).tolist()) == set(ids1.tolist())
+    for d1, d2 in zip(runs[1].detection, runs[2].detection):
+        assert np.array_equal(d1.score, d2.score)
+    with pytest.raises(ConfigError, match="track_classes"):
+        with_tracking_overrides(load_model(checkpoint), ["tracking.track_classes=0"])
+    out = tmp_path / "r.json"  # the command line takes it, and the file reads back
+    assert main(["track", "--checkpoint", str(checkpoint), "--data", str(FIXTURE), "--split", "val", "--out", str(out),
+                 "--set", "tracking.track_classes=2", "--no-progress"]) == 0
+
+
 def test_more_classes_per_box_in_the_detection_file(checkpoint, tmp_path):
     """``tracking.detection_classes=2``: the same boxes again under a second class; tracks unchanged."""
     import numpy as np

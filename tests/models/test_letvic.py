@@ -184,6 +184,35 @@ def test_detections_with_more_classes_per_query(model):
     assert len(out.detections(classes, min_score=0.0, classes_per_query=10)) == 9  # at most K classes each
 
 
+def test_tracked_objects_with_more_classes_per_track(model):
+    """``classes_per_track`` 2: each reported track also under its next most likely class by its votes (else
+    its probabilities), scored ``score x v_class / v_reported``, every entry's id ``track_id x K + class``."""
+    model.eval()
+    with torch.no_grad():
+        out = model.step(_frame(0.0), model.initial_state(), Lifecycle(TrackingConfig(birth_score=0.0)))
+    classes = ("car", "pedestrian", "bicycle")
+    boxes = torch.zeros(3, 9)
+    boxes[:, 0] = torch.tensor([0.0, 10.0, 20.0])
+    probs = torch.tensor([[0.9, 0.05, 0.3], [0.2, 0.1, 0.6], [0.1, 0.5, 0.45]])
+    out = replace(out, boxes=boxes, class_probs=probs, scores=torch.tensor([0.9, 0.6, 0.5]),
+                  labels=torch.tensor([0, 2, 1]), query_ids=torch.tensor([7, 8, -1]),
+                  report=torch.tensor([True, True, False]))
+    one = out.tracked_objects(classes)
+    assert one.track_ids.tolist() == [7, 8] and list(one.class_names) == ["car", "bicycle"]
+    two = out.tracked_objects(classes, classes_per_track=2)  # no votes: this frame's probabilities
+    assert list(two.class_names) == ["car", "bicycle", "bicycle", "car"]
+    assert two.track_ids.tolist() == [7 * 3 + 0, 8 * 3 + 2, 7 * 3 + 2, 8 * 3 + 0]
+    assert np.allclose(two.scores, [0.9, 0.6, 0.9 * 0.3 / 0.9, 0.6 * 0.2 / 0.6])
+    assert np.allclose(two.boxes.center[:, 0], [0, 10, 0, 10])
+    # with votes: the ranking and the shares are the votes' (track 8 reports the bicycle, votes favour the car)
+    votes = torch.tensor([[1.0, 0.5, 0.0], [1.5, 0.0, 1.2], [0.0, 1.0, 0.0]])
+    voted = replace(out, assignment=replace(out.assignment, class_votes=votes)).tracked_objects(classes, 2)
+    assert list(voted.class_names) == ["car", "bicycle", "pedestrian", "car"]
+    assert np.allclose(voted.scores, [0.9, 0.6, 0.9 * 0.5, 0.6])  # a share is capped at 1
+    assert voted.track_ids.tolist() == [21, 26, 22, 24]
+    assert len(out.tracked_objects(classes, classes_per_track=10)) == 6  # at most K classes each
+
+
 class _RefreshFirstTrack:
     """The lifecycle, then track 0 takes detect query ``source``'s box (as ``refresh_radius`` would)."""
 

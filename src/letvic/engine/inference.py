@@ -73,7 +73,8 @@ def with_tracking_overrides(model: LETVIC, overrides: list[str]) -> LETVIC:
 
 def check_tracking_range(where: str, name: str, value) -> None:
     """Refuse a ``TrackingConfig`` value outside its meaning (``where`` names it in the message): scores,
-    probabilities, ratios, IoUs and gains in [0, 1], decays in [0, 1); ``detection_classes`` >= 1; radii,
+    probabilities, ratios, IoUs and gains in [0, 1], decays in [0, 1); ``detection_classes`` and
+    ``track_classes`` >= 1; radii,
     distances and other counts >= 0."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return
@@ -81,8 +82,8 @@ def check_tracking_range(where: str, name: str, value) -> None:
         raise ConfigError(f"{where}: expected a value in [0, 1], got {value!r}")
     if name.endswith("_decay") and not 0.0 <= value < 1.0:
         raise ConfigError(f"{where}: expected a value in [0, 1), got {value!r}")
-    if name == "detection_classes" and value < 1:
-        raise ConfigError(f"{where}: expected a count >= 1 (1: each box under its reported class only), got {value!r}")
+    if name in ("detection_classes", "track_classes") and value < 1:
+        raise ConfigError(f"{where}: expected a count >= 1 (1: under its reported class only), got {value!r}")
     if value < 0:
         raise ConfigError(f"{where}: expected a value >= 0, got {value!r}")
 
@@ -96,11 +97,11 @@ def frame_predictions(model: LETVIC, out, frame_id: str, T_world_from_veh: np.nd
     ``frame_id`` at pose ``T_world_from_veh`` (4, 4); ``out`` is the step's ``StepOutput``. ``capped``: the
     frame reported more than ``max_tracks`` tracks (its best-scoring ones are kept)."""
     classes = model.cfg.classes
-    tracks = out.tracked_objects(classes)
+    tracking_cfg = model.cfg.tracking
+    tracks = out.tracked_objects(classes, tracking_cfg.track_classes)
     capped = len(tracks) > max_tracks
     if capped:
         tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
-    tracking_cfg = model.cfg.tracking
     detections = out.detections(classes, min_detection_score, max_detections, tracking_cfg.duplicate_radius,
                                 tracking_cfg.detection_classes)
     return (FramePredictions.from_tracked(frame_id, tracks, T_world_from_veh),

@@ -226,6 +226,14 @@ class TrackingConfig:
     its reported class only, as released; :meth:`letvic.models.letvic.StepOutput.detections`). The tracks
     are unchanged; a box whose class is uncertain (a rider between bicycle and car, a traffic cone between
     cone and pedestrian) still counts for its true class in the detection metrics, at its lower score.
+
+    ``track_classes``: the tracking results file lists each reported track under its ``track_classes`` most
+    likely classes (by its class votes, else this frame's probabilities), its reported class at its score and
+    each other class at ``score x v_class / v_reported``, with the id ``track_id x K + class index`` (1: its
+    reported class and its own id, as released; :meth:`letvic.models.letvic.StepOutput.tracked_objects`).
+    The per-class evaluation then sees each class hypothesis of a track as one unbroken track - as a
+    tracking-by-detection tracker that tracks each class of a two-class detection file apart does - instead
+    of a track cut at every flip of its reported class. The model's tracks themselves are unchanged.
     """
 
     birth_score: float = 0.4
@@ -246,6 +254,7 @@ class TrackingConfig:
     coasting_report_score: float = 0.0
     class_vote_decay: float = 0.0
     detection_classes: int = 1
+    track_classes: int = 1
 
 
 @dataclass(frozen=True)
@@ -362,13 +371,14 @@ def small() -> ModelConfig:
         # the tracking stage's label assignment (docs/training.md "Round 10")
         loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
         # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
-        # "Round 10", "Round 11", "Session 14", "Session 15"; LET-VIC's checkpoint gates its refresh from a 2 m
-        # floor, LET-V's keeps a track through 8 misses and its class votes decay by 0.95; both list each box under
-        # its best two classes in the detection file)
+        # "Round 10", "Round 11", "Session 14", "Session 15", "Session 16"; LET-VIC's checkpoint gates its refresh
+        # from a 2 m floor, LET-V's keeps a track through 8 misses and its class votes decay by 0.95; both list each
+        # box under its best two classes in the detection file, and each track under its two best in the tracking file)
         tracking=TrackingConfig(birth_score=0.3, report_score=0.25, duplicate_radius=0.5, refresh_radius=1.0,
                                 refresh_min_m=3.0, refresh_score=True, refresh_class=True,
                                 refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2,
-                                class_vote_decay=0.8, coasting_report_score=0.3, detection_classes=2),
+                                class_vote_decay=0.8, coasting_report_score=0.3, detection_classes=2,
+                                track_classes=2),
     )
 
 

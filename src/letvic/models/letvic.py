@@ -77,14 +77,34 @@ class StepOutput:
     state: TrackState
     bev: Tensor
 
-    def tracked_objects(self, classes: tuple[str, ...]) -> TrackedObjects:
-        """The reported objects with their track ids (vehicle LiDAR frame); ``classes``: the model's."""
-        sel = self.report
+    def tracked_objects(self, classes: tuple[str, ...], classes_per_track: int = 1) -> TrackedObjects:
+        """The reported objects with their track ids (vehicle LiDAR frame); ``classes``: the model's (K).
+
+        With ``classes_per_track`` c > 1 each reported track is listed under its c most likely classes -
+        by its accumulated class votes (``assignment.class_votes``) where the lifecycle keeps them, else by
+        this frame's ``class_probs`` - its reported class at its score, each other class at
+        ``score x v_class / v_reported``; every entry's id is then ``track_id x K + class index`` (its track:
+        ``id // K``), so a track whose reported class flips keeps one unbroken identity under each class
+        (:class:`letvic.models.config.TrackingConfig` ``track_classes``)."""
+        sel = self.report.nonzero().flatten()
+        scores, labels, ids = self.scores.detach().float()[sel], self.labels[sel], self.query_ids[sel]
+        source = torch.arange(len(sel), device=sel.device)
+        k = len(classes)
+        extra = min(classes_per_track, k) - 1
+        if extra > 0:
+            votes = self.assignment.class_votes if self.assignment.class_votes is not None else self.class_probs
+            votes = votes.detach().float()[sel].clamp_min(0.0)
+            own = votes.gather(1, labels[:, None]).clamp_min(1e-12)
+            share, more = (votes / own).clamp(max=1.0).scatter(1, labels[:, None], -1.0).topk(extra, dim=1)
+            source = torch.cat([source, source.repeat_interleave(extra)])
+            scores = torch.cat([scores, (scores[:, None] * share.clamp_min(0.0)).flatten()])
+            labels = torch.cat([labels, more.flatten()])
+            ids = ids[source] * k + labels
         return TrackedObjects(
-            boxes=tensor_to_boxes(self.boxes[sel].float(), "vehicle_lidar"),
-            class_names=_class_names(self.labels[sel], classes),
-            scores=self.scores[sel].detach().float().cpu().numpy(),
-            track_ids=self.query_ids[sel].cpu().numpy().astype(np.int64),
+            boxes=tensor_to_boxes(self.boxes[sel[source]].float(), "vehicle_lidar"),
+            class_names=_class_names(labels, classes),
+            scores=scores.cpu().numpy(),
+            track_ids=ids.cpu().numpy().astype(np.int64),
         )
 
     def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None,

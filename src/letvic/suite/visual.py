@@ -21,7 +21,8 @@ from letvic.suite.cache import (CacheEntryError, StageLog, entry_object, entry_t
                                 stage_key)
 from letvic.suite.tracking import TrackOutput
 
-VISUAL_VERSION = 1
+#: bump when the pictures change for the same runs (2: a box listed under several classes is drawn once)
+VISUAL_VERSION = 2
 
 
 @dataclass(frozen=True)

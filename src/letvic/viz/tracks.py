@@ -2,7 +2,8 @@
 
 Each panel shows both point clouds in the vehicle frame, the ground truth (missed GT dashed red:
 no reported box of the right class within ``match_distance_m``), and the reported boxes coloured
-by track id (the colour of an id is stable across frames).
+by track id (the colour of an id is stable across frames). A box listed under several classes (a track
+with ``TrackingConfig.track_classes`` > 1) is drawn once, as its best-scoring entry (:func:`distinct_boxes`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,23 @@ class Panel:
     title: str
     predictions: FramePredictions
     uses_infrastructure: bool = True
+
+
+def distinct_boxes(pred: FramePredictions) -> FramePredictions:
+    """``pred`` with one entry per distinct box (centre, size and yaw equal): the best-scoring entry of each,
+    in their original order. A tracker that lists one box under several class hypotheses then shows one
+    object per box."""
+    if len(pred.boxes) < 2:
+        return pred
+    b = pred.boxes
+    rows = np.concatenate([b.center, b.size, b.yaw[:, None]], axis=1)
+    order = np.argsort(-pred.score, kind="stable")
+    _, first = np.unique(rows[order], axis=0, return_index=True)
+    keep = np.sort(order[first])
+    if len(keep) == len(rows):
+        return pred
+    return FramePredictions(pred.frame_id, b.select(keep), pred.class_name[keep], pred.score[keep],
+                            pred.T_world_from_lidar, track_id=pred.track_id[keep])
 
 
 def missed_ground_truth(frame: CooperativeFrame, pred: FramePredictions, match_distance_m: float = 2.0) -> np.ndarray:
@@ -52,7 +70,7 @@ def plot_panels(frame: CooperativeFrame, panels: list[Panel], out_png: str | Pat
         fov = FieldOfView.from_points(frame.T_veh_from_inf, frame.infrastructure.points)
     fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 6), squeeze=False)
     for ax, panel in zip(axes[0], panels):
-        pred = panel.predictions
+        pred = distinct_boxes(panel.predictions)
         missed = missed_ground_truth(frame, pred)
         # a vehicle-only model does not see the infrastructure points: its panel does not draw them
         shows_inf = panel.uses_infrastructure

@@ -7,6 +7,7 @@ import pytest
 
 from letvic.cli import main
 from letvic.engine.demo import SHIPPED
+from letvic.eval.protocol import SPD_NUSCENES_V1
 
 
 def _fails(capsys, argv, *names, code=1):
@@ -95,8 +96,14 @@ def test_track_record(tmp_path, spd_root, capsys, read_mcap):
     assert f"wrote {out} and " in text and f"wrote {rec} (3 frames)" in text
     topics, messages = read_mcap(rec)
     tracked = json.loads(out.read_text())["results"]
-    assert [len(m["entities"]) for _, m in messages["/tracks/boxes"]] == [len(tracked[f]) for f in
-                                                                           ("000010", "000011", "000012")]
+    # the recording shows every reported box; the tracking results file holds the tracking classes only (a
+    # traffic cone, or a track's cone hypothesis with track_classes > 1, is left out of it)
+    tracking_classes = set(SPD_NUSCENES_V1.classes("tracking"))
+    shown = [[e for e in m["entities"] if {d["key"]: d["value"] for d in e["metadata"]}["class"] in tracking_classes]
+             for _, m in messages["/tracks/boxes"]]
+    assert [len(e) for e in shown] == [len(tracked[f]) for f in ("000010", "000011", "000012")]
+    ids = [{d["key"]: d["value"] for d in e["metadata"]}["track_id"] for e in shown[0]]
+    assert sorted(ids) == sorted(b["tracking_id"] for b in tracked["000010"])
 
 
 def test_baseline_record(tmp_path, spd_root, capsys, read_rrd):
