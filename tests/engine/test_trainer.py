@@ -242,3 +242,24 @@ def test_freeze_backbone_keeps_pillars_and_second_fixed_and_trains_the_rest(tmp_
     with pytest.raises(ConfigError, match="LET-VIC"):
         train(FIXTURE, tmp_path / "p", TrainConfig.for_pointpillars("tiny", "vehicle", [
             "num_workers=0", "val_split=", "max_iters=1", "freeze_backbone=true"]), progress=False)
+
+
+def test_freeze_encoder_also_keeps_the_trunk_and_bev_encoder_fixed(tmp_path):
+    from letvic.engine.trainer import frozen_modules
+    from letvic.errors import ConfigError
+
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    run = train(FIXTURE, tmp_path / "f", _cfg(["max_iters=2", f"init_from={first.final_weights}",
+                                               "freeze_encoder=true", "val_split=val"]), progress=False)
+    start, end = load_weights(first.final_weights)[0], run.model.state_dict()
+    frozen = ("vehicle_pillars.", "infrastructure_pillars.", "trunk.", "encoder.")
+    assert any(k.startswith("encoder.") for k in start) and any(k.startswith("trunk.neck.") for k in start)
+    for k in start:
+        if k.startswith(frozen):
+            torch.testing.assert_close(end[k], start[k], msg=k)
+    trained = [k for k in start if k.startswith("decoder.") and not torch.equal(end[k], start[k])]
+    assert trained  # what follows the BEV still learns
+    assert all(not m.training for m in frozen_modules(run.model, encoder=True)) and run.model.decoder.training
+    with pytest.raises(ConfigError, match="LET-VIC"):
+        train(FIXTURE, tmp_path / "p", TrainConfig.for_pointpillars("tiny", "vehicle", [
+            "num_workers=0", "val_split=", "max_iters=1", "freeze_encoder=true"]), progress=False)

@@ -99,6 +99,9 @@ class TrainConfig:
             gradients, BatchNorm statistics frozen - so a step back-propagates through the FPN neck
             and what follows only (JDT3D's single-frame stage on a trained detector; with
             ``init_backbone_from``). LET-VIC only.
+        freeze_encoder: also keep the whole trunk (FPN neck included) and the BEV encoder fixed, so a step
+            back-propagates through the heatmap queries, the fine map, the decoder, its heads and the query
+            interaction only - a tracking stage on a trained detector (implies ``freeze_backbone``). LET-VIC only.
         train_only_message: train the message codec (``model.message``) alone: every other module in eval
             mode and without gradients - the codec stage after the model's training (``init_from``).
         message_init_frames: when ``init_from`` has no codec weights (a model trained without one), start the
@@ -134,6 +137,7 @@ class TrainConfig:
     init_from: str = ""
     init_backbone_from: str = ""
     freeze_backbone: bool = False
+    freeze_encoder: bool = False
     train_only_message: bool = False
     message_init_frames: int = 32
     threads: int = 0
@@ -299,11 +303,13 @@ def load_backbone(model: nn.Module, path: str | Path) -> list[str]:
     return sorted(set(own) - set(loaded))
 
 
-def frozen_modules(model: nn.Module) -> list[nn.Module]:
-    """The modules ``freeze_backbone`` keeps fixed: the pillar nets and the trunk's SECOND backbone."""
+def frozen_modules(model: nn.Module, encoder: bool = False) -> list[nn.Module]:
+    """The modules ``freeze_backbone`` keeps fixed: the pillar nets and the trunk's SECOND backbone; with
+    ``encoder`` (``freeze_encoder``) the whole trunk and the BEV encoder too."""
     mods = [getattr(model, "vehicle_pillars", None), getattr(model, "infrastructure_pillars", None)]
     trunk = getattr(model, "trunk", None)
-    return [m for m in mods + [getattr(trunk, "backbone", None)] if m is not None]
+    mods += [trunk, getattr(model, "encoder", None)] if encoder else [getattr(trunk, "backbone", None)]
+    return [m for m in mods if m is not None]
 
 
 def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
@@ -315,8 +321,8 @@ def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
         model.requires_grad_(False)
         model.message.train()
         model.message.requires_grad_(True)
-    if cfg.freeze_backbone:
-        for module in frozen_modules(model):
+    if cfg.freeze_backbone or cfg.freeze_encoder:
+        for module in frozen_modules(model, encoder=cfg.freeze_encoder):
             module.eval()
             module.requires_grad_(False)
 
@@ -454,8 +460,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    if cfg.freeze_backbone and cfg.architecture is not Architecture.LETVIC:
-        raise ConfigError("freeze_backbone applies to LET-VIC / LET-V training only")
+    if (cfg.freeze_backbone or cfg.freeze_encoder) and cfg.architecture is not Architecture.LETVIC:
+        raise ConfigError("freeze_backbone / freeze_encoder apply to LET-VIC / LET-V training only")
     if cfg.train_only_message and not (cfg.architecture is Architecture.LETVIC and cfg.model.message.enabled
                                        and cfg.model.use_infrastructure):
         raise ConfigError("train_only_message needs a codec: set model.message.* (e.g. "
