@@ -88,17 +88,14 @@ class StepOutput:
         (:class:`letvic.models.config.TrackingConfig` ``track_classes``)."""
         sel = self.report.nonzero().flatten()
         scores, labels, ids = self.scores.detach().float()[sel], self.labels[sel], self.query_ids[sel]
-        source = torch.arange(len(sel), device=sel.device)
         k = len(classes)
-        extra = min(classes_per_track, k) - 1
-        if extra > 0:
+        source = torch.arange(len(sel), device=sel.device)
+        if classes_per_track > 1:
             votes = self.assignment.class_votes if self.assignment.class_votes is not None else self.class_probs
             votes = votes.detach().float()[sel].clamp_min(0.0)
             own = votes.gather(1, labels[:, None]).clamp_min(1e-12)
-            share, more = (votes / own).clamp(max=1.0).scatter(1, labels[:, None], -1.0).topk(extra, dim=1)
-            source = torch.cat([source, source.repeat_interleave(extra)])
-            scores = torch.cat([scores, (scores[:, None] * share.clamp_min(0.0)).flatten()])
-            labels = torch.cat([labels, more.flatten()])
+            per_class = scores[:, None] * (votes / own).clamp(max=1.0)  # (T, K) score x v_class / v_reported
+            scores, labels, source = _with_other_classes(scores, labels, per_class, classes_per_track)
             ids = ids[source] * k + labels
         return TrackedObjects(
             boxes=tensor_to_boxes(self.boxes[sel[source]].float(), "vehicle_lidar"),
@@ -116,15 +113,8 @@ class StepOutput:
         classes, scored by their probabilities (``class_probs``), beside its own (reported) class and score;
         the duplicate removal and the ``max_boxes`` cut then run over all (box, class) candidates (DETR3D's
         NMS-free decoding takes its top scores over query x class pairs the same way)."""
-        scores, labels = self.scores.detach().float(), self.labels
-        source = torch.arange(len(scores), device=scores.device)  # the query whose box each candidate is
-        extra = min(classes_per_query, self.class_probs.shape[1]) - 1
-        if extra > 0 and len(scores):
-            other = self.class_probs.detach().float().scatter(1, labels[:, None], -1.0)  # not its own class
-            more_scores, more_labels = other.topk(extra, dim=1)  # (N, extra)
-            scores = torch.cat([scores, more_scores.flatten()])
-            labels = torch.cat([labels, more_labels.flatten()])
-            source = torch.cat([source, source.repeat_interleave(extra)])
+        scores, labels, source = _with_other_classes(self.scores.detach().float(), self.labels,
+                                                     self.class_probs.detach().float(), classes_per_query)
         order = torch.argsort(scores, descending=True)
         order = order[scores[order] >= min_score]
         if duplicate_radius > 0:
@@ -133,6 +123,20 @@ class StepOutput:
         order = order[:max_boxes]
         return Detections(tensor_to_boxes(self.boxes[source[order]].float(), "vehicle_lidar"),
                           _class_names(labels[order], classes), scores[order].cpu().numpy())
+
+
+def _with_other_classes(scores: Tensor, labels: Tensor, per_class: Tensor, classes_per_entry: int,
+                        ) -> tuple[Tensor, Tensor, Tensor]:
+    """N entries, then each entry again under its next ``classes_per_entry - 1`` best classes (at most K - 1):
+    (scores, labels, source), the added ones scored by ``per_class`` (N, K) at their class, ranked by it with
+    the entry's own class excluded, ``source`` the index of the entry each row repeats."""
+    source = torch.arange(len(scores), device=scores.device)
+    extra = min(classes_per_entry, per_class.shape[1]) - 1
+    if extra <= 0 or len(scores) == 0:
+        return scores, labels, source
+    more_scores, more_labels = per_class.scatter(1, labels[:, None], -1.0).topk(extra, dim=1)  # (N, extra)
+    return (torch.cat([scores, more_scores.flatten()]), torch.cat([labels, more_labels.flatten()]),
+            torch.cat([source, source.repeat_interleave(extra)]))
 
 
 def _class_names(labels: Tensor, classes: tuple[str, ...]) -> np.ndarray:
