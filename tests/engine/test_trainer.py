@@ -155,6 +155,18 @@ def test_init_from_starts_from_given_weights(tmp_path):
     assert load_weights(resumed.final_weights)[1]["training"]["before"] == expected
 
 
+def test_init_from_weights_without_the_fine_map_infrastructure_term_starts_it_at_zero(tmp_path):
+    fine = ["model.decoder.query_init=bev_heatmap", "model.decoder.fine_bev=true", "model.encoder.bev_shape=16,16"]
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1", *fine]), progress=False)
+    second = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0", *fine,
+                                                  "model.decoder.fine_bev_infrastructure=true",
+                                                  f"init_from={first.final_weights}"]), progress=False)
+    term = {k: v for k, v in second.model.state_dict().items() if k.startswith("fine_bev.infrastructure.")}
+    assert term and all(v.abs().sum() == 0 for v in term.values())
+    a = first.model.state_dict()
+    torch.testing.assert_close(a["fine_bev.proj.weight"], second.model.state_dict()["fine_bev.proj.weight"])
+
+
 def test_final_validation_is_logged(tmp_path):
     result = train(FIXTURE, tmp_path / "v", TrainConfig.for_preset("tiny", [
         "clips.length=2", "num_workers=0", "max_iters=1", "val_split=val"]), progress=False)

@@ -45,6 +45,10 @@ from letvic.models.letvic import LETVIC
 from letvic.overrides import apply_overrides, from_dict, to_dict
 
 
+#: state-dict prefixes that ``init_from`` weights may lack (see :func:`train`)
+FRESH_PREFIXES = ("message.", "fine_bev.infrastructure.")
+
+
 class Architecture(enum.Enum):
     """What ``letvic train`` trains: LET-VIC / LET-V (the ``model`` section), or a tracking-by-detection
     baseline: PointPillars (``pointpillars``), FFNet (``ffnet``) or V2VNet (``v2vnet``), trained frame by
@@ -470,9 +474,13 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     earlier: dict = {}
     if cfg.init_from and not resume:
         tensors, init_metadata = load_weights(cfg.init_from)
-        new_codec = getattr(model, "message", None) is not None and not any(k.startswith("message.") for k in tensors)
-        if new_codec:  # a model trained without a codec: the codec starts from its own initialisation
-            tensors |= {k: v for k, v in model.state_dict().items() if k.startswith("message.")}
+        own = model.state_dict()
+        # modules a model trained without them starts from their own initialisation: the codec, and the fine
+        # map's infrastructure term (zero-initialised: the same outputs until it learns)
+        fresh = [p for p in FRESH_PREFIXES
+                 if any(k.startswith(p) for k in own) and not any(k.startswith(p) for k in tensors)]
+        tensors |= {k: v for k, v in own.items() if k.startswith(tuple(fresh))}
+        new_codec = "message." in fresh
         try:
             check_state_dict(cfg.init_from, tensors, model)  # names a missing / mis-shaped tensor
         except DataFormatError as exc:

@@ -167,6 +167,11 @@ class DecoderConfig:
         fine_bev: the heatmap and the decoder read the cooperative BEV upsampled to the vehicle side's
             finest FPN level plus a projection of that level (:mod:`letvic.models.fine_bev`) instead of
             the BEV itself; needs the vehicle pillar range to equal the BEV range in x, y.
+        fine_bev_infrastructure: with ``fine_bev`` and the infrastructure present, the fine map also adds a
+            zero-initialised projection of the infrastructure's finest FPN level, sampled at the fine map's
+            cell centres through ``T_inf_from_veh`` (zero outside its range), scaled per channel by
+            ``1 + Linear(t_vehicle - t_inf)`` (zero-initialised: a late map can be discounted) - the
+            roadside's finer geometry, which otherwise reaches the decoder only through the coarse BEV.
         num_queries ... memory_bank_len: transformer sizes and the track memory bank.
     """
 
@@ -175,6 +180,7 @@ class DecoderConfig:
     heatmap_offset: bool = False
     heatmap_score: bool = False
     fine_bev: bool = False
+    fine_bev_infrastructure: bool = False
     num_queries: int = 900
     num_layers: int = 6
     num_heads: int = 8
@@ -332,6 +338,8 @@ class ModelConfig:
         if (self.decoder.heatmap_offset or self.decoder.heatmap_score) and \
                 self.decoder.query_init is not QueryInit.BEV_HEATMAP:
             raise ConfigError("decoder.heatmap_offset / decoder.heatmap_score need decoder.query_init=bev_heatmap")
+        if self.decoder.fine_bev_infrastructure and not self.decoder.fine_bev:
+            raise ConfigError("decoder.fine_bev_infrastructure needs decoder.fine_bev=true")
         if self.decoder.fine_bev:
             veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
             if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):

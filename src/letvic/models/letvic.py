@@ -175,7 +175,8 @@ class LETVIC(nn.Module):
         else:
             self.heatmap_queries = BEVHeatmapQueries(c, cfg.num_classes, cfg.decoder.num_queries,
                                                      offset=cfg.decoder.heatmap_offset)
-        self.fine_bev = FineBEV(c) if cfg.decoder.fine_bev else None
+        with_infrastructure = cfg.decoder.fine_bev_infrastructure and cfg.use_infrastructure
+        self.fine_bev = FineBEV(c, self.grid, infrastructure=with_infrastructure) if cfg.decoder.fine_bev else None
         self.decoder = TrackDecoder(cfg.decoder, c, self.grid)
         self.heads = DetectionHeads(c, cfg.num_classes, cfg.decoder.num_layers)
         self.query_interaction = QueryInteraction(c, cfg.decoder, cfg.tracking)
@@ -262,11 +263,13 @@ class LETVIC(nn.Module):
 
     def decoder_map(self, bev: Tensor, sides: list[SideFeatures]) -> tuple[Tensor, tuple[int, int]]:
         """The map the heatmap and the decoder read, and its (rows, cols): the BEV, or with
-        ``decoder.fine_bev`` the fine map of :mod:`letvic.models.fine_bev`."""
+        ``decoder.fine_bev`` the fine map of :mod:`letvic.models.fine_bev` (with the infrastructure's finest
+        level too when ``decoder.fine_bev_infrastructure`` and the frame has one)."""
         if self.fine_bev is None:
             return bev, self.cfg.encoder.bev_shape
         level = sides[0].levels[0]  # the vehicle's finest FPN level, (1, C, h, w) on the BEV's range
-        return self.fine_bev(bev, self.cfg.encoder.bev_shape, level), tuple(level.shape[-2:])
+        other = sides[1] if len(sides) > 1 else None
+        return self.fine_bev(bev, self.cfg.encoder.bev_shape, level, other), tuple(level.shape[-2:])
 
     def _queries(self, state: TrackState, bev: Tensor,
                  bev_shape: tuple[int, int]) -> tuple[Tensor, Tensor, Tensor, HeatmapQueries | None]:
