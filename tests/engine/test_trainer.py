@@ -155,14 +155,17 @@ def test_init_from_starts_from_given_weights(tmp_path):
     assert load_weights(resumed.final_weights)[1]["training"]["before"] == expected
 
 
-def test_init_from_weights_without_the_fine_map_infrastructure_term_starts_it_at_zero(tmp_path):
+def test_init_from_weights_without_the_zero_started_modules_starts_them_at_zero(tmp_path):
     fine = ["model.decoder.query_init=bev_heatmap", "model.decoder.fine_bev=true", "model.encoder.bev_shape=16,16"]
     first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1", *fine]), progress=False)
     second = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0", *fine,
                                                   "model.decoder.fine_bev_infrastructure=true",
+                                                  "model.encoder.side_gate=true",
                                                   f"init_from={first.final_weights}"]), progress=False)
-    term = {k: v for k, v in second.model.state_dict().items() if k.startswith("fine_bev.infrastructure.")}
-    assert term and all(v.abs().sum() == 0 for v in term.values())
+    state = second.model.state_dict()
+    for pattern in ("fine_bev.infrastructure.", ".cross_attn.side_gate."):
+        term = {k: v for k, v in state.items() if pattern in k}
+        assert term and all(v.abs().sum() == 0 for v in term.values()), pattern
     a = first.model.state_dict()
     torch.testing.assert_close(a["fine_bev.proj.weight"], second.model.state_dict()["fine_bev.proj.weight"])
 

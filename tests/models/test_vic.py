@@ -126,3 +126,38 @@ def test_sampling_locations_stay_float32_under_bf16():
     loc = vic.sampling_locations(off, uv, torch.tensor([[256, 256], [128, 128]]))
     assert loc.dtype == torch.float32
     torch.testing.assert_close(loc, torch.full_like(loc, 0.123456789))
+
+
+def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
+    gen = torch.Generator().manual_seed(4)
+    plain = module()
+    gated = VICCrossAttention(C, 2, LEVELS, 4, 2, side_gate_sides=2).eval()
+    state = plain.state_dict()
+    state |= {k: v for k, v in gated.state_dict().items() if k.startswith("side_gate.")}
+    gated.load_state_dict(state)
+    veh = side(VEH, transform(), gen, b=2)
+    inf = side(INF, transform(0.1, 4.0, 1.0), gen, b=2)
+    q = torch.randn(2, 256, C, generator=gen)
+    pos = torch.randn(1, 256, C, generator=gen)
+    torch.testing.assert_close(gated(q, pos, [veh, inf]), plain(q, pos, [veh, inf]), atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(gated(q, pos, [veh]), plain(q, pos, [veh]), rtol=0, atol=0)
+
+    def raw(vic, sides):
+        out = vic(q, pos, sides) - q
+        return torch.linalg.solve(vic.output_proj.weight, (out - vic.output_proj.bias).transpose(1, 2)).transpose(1, 2)
+
+    # gate logits: head 0 all on the infrastructure, head 1 all on the vehicle (bias only; layout (side, head))
+    with torch.no_grad():
+        gated.side_gate.bias.copy_(torch.tensor([-50.0, 50.0, 50.0, -50.0]))
+    r_veh, r_inf, r_both = raw(gated, [veh]), raw(gated, [inf]), raw(gated, [veh, inf])
+    seen = inside_mask(inf.normalise(None)).unsqueeze(-1)
+    half = C // 2
+    torch.testing.assert_close(r_both[..., half:], r_veh[..., half:], atol=1e-4, rtol=1e-4)  # head 1: vehicle
+    expected0 = torch.where(seen, r_inf[..., :half], r_veh[..., :half])  # head 0: infrastructure where it sees
+    torch.testing.assert_close(r_both[..., :half], expected0, atol=1e-4, rtol=1e-4)
+    # and the gate learns from its zero start: it has a gradient where both sides are seen
+    with torch.no_grad():
+        gated.side_gate.bias.zero_()
+    gated.train()
+    gated(q, pos, [veh, inf]).square().mean().backward()
+    assert gated.side_gate.weight.grad.abs().sum() > 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import json
+import re
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -45,8 +46,9 @@ from letvic.models.letvic import LETVIC
 from letvic.overrides import apply_overrides, from_dict, to_dict
 
 
-#: state-dict prefixes that ``init_from`` weights may lack (see :func:`train`)
-FRESH_PREFIXES = ("message.", "fine_bev.infrastructure.")
+#: state-dict key patterns (regular expressions) that ``init_from`` weights may lack: the modules they name then
+#: start from their own initialisation (see :func:`train`)
+FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", r"\.cross_attn\.side_gate\.")
 
 
 class Architecture(enum.Enum):
@@ -475,12 +477,12 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.init_from and not resume:
         tensors, init_metadata = load_weights(cfg.init_from)
         own = model.state_dict()
-        # modules a model trained without them starts from their own initialisation: the codec, and the fine
-        # map's infrastructure term (zero-initialised: the same outputs until it learns)
-        fresh = [p for p in FRESH_PREFIXES
-                 if any(k.startswith(p) for k in own) and not any(k.startswith(p) for k in tensors)]
-        tensors |= {k: v for k, v in own.items() if k.startswith(tuple(fresh))}
-        new_codec = "message." in fresh
+        # modules a model trained without them starts from their own initialisation: the codec, the fine map's
+        # infrastructure term and the side gates (both zero-initialised: the same outputs until they learn)
+        fresh = [p for p in FRESH_KEYS
+                 if any(re.search(p, k) for k in own) and not any(re.search(p, k) for k in tensors)]
+        tensors |= {k: v for k, v in own.items() if any(re.search(p, k) for p in fresh)}
+        new_codec = FRESH_KEYS[0] in fresh
         try:
             check_state_dict(cfg.init_from, tensors, model)  # names a missing / mis-shaped tensor
         except DataFormatError as exc:

@@ -10,6 +10,8 @@ side with the SAME offsets and weights (predicted from query + pos) but that sid
 A non-vehicle side whose K reference points all fall outside (0, 1)^2 (or which is absent for that
 sample, ``SideFeatures.valid``) is masked; the output is ``(veh + sum_s mask_s * side_s) / (1 + sum_s
 mask_s)``, then projected and added to the query. Queries no frame of a side sees are not sampled.
+With a side gate (``BEVEncoderConfig.side_gate``) the fixed mean becomes, per head, a softmax over the
+unmasked sides of ``Linear(query + pos)`` (zero-initialised, so it starts as the mean).
 """
 
 from __future__ import annotations
@@ -98,7 +100,8 @@ class VICCrossAttention(nn.Module):
     """Multi-side, multi-level deformable cross-attention of BEV queries (one encoder layer's)."""
 
     def __init__(self, embed_dims: int, num_heads: int, num_levels: int, num_points: int, height_anchors: int,
-                 dropout: float = 0.0, query_chunk: int | None = None) -> None:
+                 dropout: float = 0.0, query_chunk: int | None = None, side_gate_sides: int = 0) -> None:
+        """``side_gate_sides``: the most sides a side gate weighs (0: no gate, the fixed mean)."""
         super().__init__()
         if embed_dims % num_heads:
             raise ValueError(f"embed_dims {embed_dims} must be divisible by num_heads {num_heads}")
@@ -113,6 +116,10 @@ class VICCrossAttention(nn.Module):
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
         self.dropout = nn.Dropout(dropout)
+        self.side_gate = nn.Linear(embed_dims, side_gate_sides * num_heads) if side_gate_sides else None
+        if self.side_gate is not None:
+            nn.init.zeros_(self.side_gate.weight)
+            nn.init.zeros_(self.side_gate.bias)
         nn.init.zeros_(self.sampling_offsets.weight)
         _init_direction_bias(self.sampling_offsets.bias, num_heads, num_levels, num_points)
         nn.init.zeros_(self.attention_weights.weight)
@@ -163,8 +170,7 @@ class VICCrossAttention(nn.Module):
                         f = f * (inside_mask(uv0) & side.valid[:, None]).unsqueeze(-1).to(f.dtype)
                     sampled.append(f.to(query.dtype))
             cec_off = cec(qp, sampled)  # (B, Q, S, 2) or None
-        acc = query.new_zeros(b, q, c)
-        count = query.new_zeros(b, q, 1)
+        outs, masks = [], []
         for i, side in enumerate(sides):
             uv = side.normalise(None if cec_off is None else cec_off[:, :, i])
             if i == 0:
@@ -182,8 +188,25 @@ class VICCrossAttention(nn.Module):
                 part = ms_deform_attn(value, side.spatial_shapes, loc[:, idx], weights[:, idx],
                                       query_chunk=self.query_chunk)
                 out = part.new_zeros(b, q, c).index_copy(1, idx, part)
-            maskf = mask.unsqueeze(-1).to(out.dtype)
-            acc = acc + maskf * out.to(acc.dtype)
-            count = count + maskf.to(count.dtype)
-        out = acc / count.clamp(min=1.0)
-        return query + self.dropout(self.output_proj(out))
+            outs.append(out.to(query.dtype))
+            masks.append(mask)
+        return query + self.dropout(self.output_proj(self._combine(qp, outs, masks)))
+
+    def _combine(self, qp: Tensor, outs: list[Tensor], masks: list[Tensor]) -> Tensor:
+        """Per query, the mean of the sides that see it, or with the side gate their softmax-weighted sum per
+        head. outs: (B, Q, C) per sampled side (vehicle first), masks: (B, Q) bool."""
+        if self.side_gate is None or len(outs) == 1:
+            acc, count = outs[0], masks[0].unsqueeze(-1).to(outs[0].dtype)
+            for out, mask in zip(outs[1:], masks[1:]):
+                maskf = mask.unsqueeze(-1).to(out.dtype)
+                acc, count = acc + maskf * out, count + maskf
+            return acc / count.clamp(min=1.0)
+        b, q, c = outs[0].shape
+        m = self.num_heads
+        if len(outs) * m > self.side_gate.out_features:
+            raise ValueError(f"the side gate weighs at most {self.side_gate.out_features // m} sides, got {len(outs)}")
+        logits = self.side_gate(qp).view(b, q, -1, m)[:, :, : len(outs)]  # (B, Q, S, M)
+        seen = torch.stack(masks, dim=2).unsqueeze(-1)  # (B, Q, S, 1)
+        w = logits.float().masked_fill(~seen, float("-inf")).softmax(2).to(outs[0].dtype)
+        stacked = torch.stack(outs, dim=2).view(b, q, len(outs), m, c // m)
+        return (stacked * w.unsqueeze(-1)).sum(2).reshape(b, q, c)

@@ -127,6 +127,9 @@ class BEVEncoderConfig:
         height_anchors: reference heights per BEV query, evenly between z_min and z_max of bev_range.
         cec: calibration error compensation mode.
         query_chunk: BEV queries per chunk in the memory-bounded deformable attention.
+        side_gate: VIC cross-attention weighs the sides a query sees per head by a softmax over
+            ``Linear(query + pos)`` (zero-initialised: the released mean of the sides to start with) instead
+            of the fixed mean - so a query can lean on the side that sees its object.
         use_prev_bev_at_inference: carry the previous BEV at inference (the release does not; False
             only to reproduce it).
     """
@@ -143,6 +146,7 @@ class BEVEncoderConfig:
     height_anchors: int = 4
     cec: CECMode = CECMode.GLOBAL
     query_chunk: int = 10000
+    side_gate: bool = False
     use_prev_bev_at_inference: bool = True
 
     @property
