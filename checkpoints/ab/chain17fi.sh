@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Session 17, an A/B of the fine map's infrastructure term (model.decoder.fine_bev_infrastructure): round 12's
-# tracking stage exactly as chain16fe.sh's "backbone" arm (3-frame clips at lr 5e-5 after a 20-step warm-up, the
-# backbone frozen, 600 clips on the 52 sequences, in-training val at 600) from LET-VIC's round-12 detection stage,
-# with the term on (arm "on") or off (arm "off", the control: chain16fe.sh backbone at seed 11).
-#   bash checkpoints/ab/chain17fi.sh on|off        (SEED=11 default; SRC=... a frozen copy of src)
+# Session 17, A/Bs of two fusion options on round 12's tracking stage, exactly as chain16fe.sh's "backbone" arm
+# (3-frame clips at lr 5e-5 after a 20-step warm-up, the backbone frozen, 600 clips on the 52 sequences, in-training
+# val at 600) from LET-VIC's round-12 detection stage (the new modules start at zero, so at step 0 every arm is that
+# model): arm "off" (the control; SEED=11 is chain16fe.sh backbone), "on" (model.decoder.fine_bev_infrastructure),
+# "gate" (model.encoder.side_gate), "both"; and a throughput arm, "features" (freeze_features=true: the trunk and
+# what the encoder's cross-attention samples are fixed too).
+#   SEED=11 bash checkpoints/ab/chain17fi.sh off|on|gate|both|features      (SRC=... a frozen copy of src)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -11,10 +13,20 @@ export OMP_NUM_THREADS=1
 SRC=${SRC:-src}
 arm=$1
 seed=${SEED:-11}
-flag=false
-[ "$arm" = on ] && flag=true
+fine=false
+gate=false
+features=false
+case "$arm" in
+  off) ;;
+  on) fine=true ;;
+  gate) gate=true ;;
+  both) fine=true; gate=true ;;
+  features) features=true ;;
+  *) echo "arm: off, on, gate, both or features" >&2; exit 2 ;;
+esac
 PYTHONPATH=$SRC letvic train --data /work/data/sim_benchmark_x52 --preset small --set threads=1 --set num_workers=1 \
   --set log_every=20 --no-progress --set max_iters=${STEPS:-600} --set optim.warmup_iters=20 --set optim.lr=5e-5 \
-  --set freeze_backbone=true --set checkpoint_every=100 --set val_every=${VAL_EVERY:-600} --set seed=$seed \
-  --set model.decoder.fine_bev_infrastructure=$flag --set model.tracking.refresh_min_m=2 \
+  --set freeze_backbone=true --set freeze_features=$features --set checkpoint_every=100 --set val_every=${VAL_EVERY:-600} --set seed=$seed \
+  --set model.decoder.fine_bev_infrastructure=$fine --set model.encoder.side_gate=$gate \
+  --set model.tracking.refresh_min_m=2 \
   --set init_from=runs/ab/det12c_letvic/final.safetensors --out runs/ab/fi17_${arm}_s$seed

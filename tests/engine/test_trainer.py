@@ -155,6 +155,31 @@ def test_init_from_starts_from_given_weights(tmp_path):
     assert load_weights(resumed.final_weights)[1]["training"]["before"] == expected
 
 
+def test_freeze_features_keeps_the_sampled_maps_fixed_and_trains_the_rest_of_the_encoder(tmp_path):
+    from letvic.engine.trainer import frozen_modules
+
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    run = train(FIXTURE, tmp_path / "f", _cfg(["max_iters=2", f"init_from={first.final_weights}",
+                                               "freeze_features=true"]), progress=False)
+    start, end = load_weights(first.final_weights)[0], run.model.state_dict()
+
+    def frozen(k):
+        return (k.startswith(("vehicle_pillars.", "infrastructure_pillars.", "trunk.", "encoder.side_embed",
+                              "encoder.level_embed", "encoder.time_embed."))
+                or (k.startswith("encoder.") and ".cross_attn.value_proj." in k))
+
+    assert any(k.startswith("encoder.") and ".cross_attn.value_proj." in k for k in start) and any(k.startswith("trunk.neck.") for k in start)
+    for k in start:
+        if frozen(k):
+            torch.testing.assert_close(end[k], start[k], msg=k)
+    moved = {k for k in start if not frozen(k) and "running" not in k and not torch.equal(end[k], start[k])}
+    # the encoder's queries, temporal self-attention, sampling offsets / weights and FFNs still learn
+    for part in ("encoder.bev_queries", ".self_attn.", ".cross_attn.sampling_offsets.", ".cross_attn.output_proj.",
+                 ".ffn.", "decoder."):
+        assert any(part in k for k in moved), part
+    assert all(not m.training for m in frozen_modules(run.model, features=True)) and run.model.encoder.training
+
+
 def test_init_from_weights_without_the_zero_started_modules_starts_them_at_zero(tmp_path):
     fine = ["model.decoder.query_init=bev_heatmap", "model.decoder.fine_bev=true", "model.encoder.bev_shape=16,16"]
     first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1", *fine]), progress=False)

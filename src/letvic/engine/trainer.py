@@ -108,6 +108,12 @@ class TrainConfig:
         freeze_encoder: also keep the whole trunk (FPN neck included) and the BEV encoder fixed, so a step
             back-propagates through the heatmap queries, the fine map, the decoder, its heads and the query
             interaction only - a tracking stage on a trained detector (implies ``freeze_backbone``). LET-VIC only.
+        freeze_features: keep what the sides' sampled features are made of fixed - the whole trunk (FPN neck
+            included) and, in the BEV encoder, the side / level / time embeddings and every cross-attention's
+            value projection - so no gradient reaches a sampled map (the deformable sampling's backward then
+            skips its scatter into the maps); the BEV queries, temporal self-attention, sampling offsets and
+            weights, output projections, FFNs and everything after the encoder train (implies
+            ``freeze_backbone``). LET-VIC only.
         train_only_message: train the message codec (``model.message``) alone: every other module in eval
             mode and without gradients - the codec stage after the model's training (``init_from``).
         message_init_frames: when ``init_from`` has no codec weights (a model trained without one), start the
@@ -144,6 +150,7 @@ class TrainConfig:
     init_backbone_from: str = ""
     freeze_backbone: bool = False
     freeze_encoder: bool = False
+    freeze_features: bool = False
     train_only_message: bool = False
     message_init_frames: int = 32
     threads: int = 0
@@ -309,13 +316,29 @@ def load_backbone(model: nn.Module, path: str | Path) -> list[str]:
     return sorted(set(own) - set(loaded))
 
 
-def frozen_modules(model: nn.Module, encoder: bool = False) -> list[nn.Module]:
+def frozen_modules(model: nn.Module, encoder: bool = False, features: bool = False) -> list[nn.Module]:
     """The modules ``freeze_backbone`` keeps fixed: the pillar nets and the trunk's SECOND backbone; with
-    ``encoder`` (``freeze_encoder``) the whole trunk and the BEV encoder too."""
+    ``encoder`` (``freeze_encoder``) the whole trunk and the BEV encoder too; with ``features``
+    (``freeze_features``) the whole trunk and the encoder's cross-attention value projections."""
     mods = [getattr(model, "vehicle_pillars", None), getattr(model, "infrastructure_pillars", None)]
     trunk = getattr(model, "trunk", None)
-    mods += [trunk, getattr(model, "encoder", None)] if encoder else [getattr(trunk, "backbone", None)]
+    enc = getattr(model, "encoder", None)
+    if encoder:
+        mods += [trunk, enc]
+    elif features:
+        mods += [trunk] + ([layer.cross_attn.value_proj for layer in enc.layers] if enc is not None else [])
+    else:
+        mods += [getattr(trunk, "backbone", None)]
     return [m for m in mods if m is not None]
+
+
+def frozen_parameters(model: nn.Module, features: bool = False) -> list[nn.Parameter]:
+    """Parameters outside :func:`frozen_modules` that ``freeze_features`` keeps fixed: the encoder's side,
+    level and time embeddings (they are added to the sampled maps)."""
+    enc = getattr(model, "encoder", None)
+    if not features or enc is None:
+        return []
+    return [enc.side_embed, enc.level_embed, *enc.time_embed.parameters()]
 
 
 def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
@@ -327,10 +350,12 @@ def set_train_mode(model: nn.Module, cfg: TrainConfig) -> None:
         model.requires_grad_(False)
         model.message.train()
         model.message.requires_grad_(True)
-    if cfg.freeze_backbone or cfg.freeze_encoder:
-        for module in frozen_modules(model, encoder=cfg.freeze_encoder):
+    if cfg.freeze_backbone or cfg.freeze_encoder or cfg.freeze_features:
+        for module in frozen_modules(model, encoder=cfg.freeze_encoder, features=cfg.freeze_features):
             module.eval()
             module.requires_grad_(False)
+        for p in frozen_parameters(model, features=cfg.freeze_features):
+            p.requires_grad_(False)
 
 
 def _rng_state() -> dict:
@@ -466,8 +491,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    if (cfg.freeze_backbone or cfg.freeze_encoder) and cfg.architecture is not Architecture.LETVIC:
-        raise ConfigError("freeze_backbone / freeze_encoder apply to LET-VIC / LET-V training only")
+    frozen = cfg.freeze_backbone or cfg.freeze_encoder or cfg.freeze_features
+    if frozen and cfg.architecture is not Architecture.LETVIC:
+        raise ConfigError("freeze_backbone / freeze_encoder / freeze_features apply to LET-VIC / LET-V training only")
     if cfg.train_only_message and not (cfg.architecture is Architecture.LETVIC and cfg.model.message.enabled
                                        and cfg.model.use_infrastructure):
         raise ConfigError("train_only_message needs a codec: set model.message.* (e.g. "
