@@ -420,9 +420,13 @@ def test_evaluate_never_overwrites_its_results_file(tmp_path, capsys):
     results.parent.mkdir()
     results.write_text(json.dumps({"meta": {}, "results": {}}))
     before = results.read_bytes()
-    _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results], "metrics.json", "--out", "input")
     _fails(capsys, ["evaluate", "--data", FIXTURE, "--results", results, "--out", results.parent], "--out", "input")
     assert results.read_bytes() == before
+    # without --out the metrics go to NAME.metrics.json beside it (never over a suite's own metrics.json)
+    suite_metrics = tmp_path / "run" / "tracking.json"
+    suite_metrics.write_text(json.dumps({"meta": {}, "results": {}}))
+    assert main(["evaluate", "--data", str(FIXTURE), "--results", str(suite_metrics)]) == 0
+    assert (tmp_path / "run" / "tracking.metrics.json").is_file() and results.read_bytes() == before
     # with another --out it evaluates and writes there
     assert main(["evaluate", "--data", str(FIXTURE), "--results", str(results), "--out", str(tmp_path / "m")]) == 0
     assert (tmp_path / "m" / "metrics.json").is_file() and results.read_bytes() == before

@@ -27,7 +27,7 @@ def test_track_then_evaluate_on_the_fixture(checkpoint, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "tracked 3 frames" in printed and "vehicle-only frames" in printed
     assert main(["evaluate", "--data", str(FIXTURE), "--split", "val", "--results", str(out), "--json"]) == 0
-    assert "AMOTA" in json.loads((tmp_path / "metrics.json").read_text())
+    assert "AMOTA" in json.loads((tmp_path / "r.metrics.json").read_text())
 
 
 def test_only_tracking_keys_can_be_overridden(checkpoint):

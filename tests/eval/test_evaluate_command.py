@@ -95,7 +95,7 @@ def test_evaluate_detection_table(spd_root, scenes, tmp_path, capsys):
     assert main(["evaluate", "--data", str(root), "--results", str(res)]) == 0
     out = capsys.readouterr().out
     assert "traffic_cone" in out and "mean" in out and "AMOTA" not in out
-    written = json.loads((tmp_path / "metrics.json").read_text())
+    written = json.loads((tmp_path / "det.metrics.json").read_text())
     assert written["AMOTA"] is None
     assert written["per_class"]["traffic_cone"]["AP"] == pytest.approx(1.0)
     assert written["mAP"] == pytest.approx(1.0)

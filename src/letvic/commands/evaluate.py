@@ -4,7 +4,8 @@ Detection results give mAP and TP errors (ATE, ASE, AOE, AVE) over the detection
 results give AMOTA, AMOTP, MOTA, MOTP, IDS, FRAG, recall over the tracking classes, plus detection
 metrics of the same boxes (scored with their per-box score) over the tracking classes. Prints a
 per-class + mean table (or, with --json, one JSON object with mAP, AMOTA, AMOTP, MOTA, IDS,
-per_class) and writes metrics.json into --out.
+per_class) and writes metrics.json into --out (without --out: RESULTS_STEM.metrics.json beside the results
+file, so that evaluating a suite's cached results never replaces the suite's own metrics.json).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="format of the results file (default: inferred from its entries)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="write metrics.json into DIR (default: next to the results file)")
+                        help="write metrics.json into DIR (default: NAME.metrics.json next to the results file "
+                             "NAME.json)")
     parser.add_argument("--workers", type=number(int, at_least=1), default=None, metavar="N",
                         help="processes for the devkit's accumulations (default: the CPUs available, "
                              "at most 4); the metrics do not depend on it")
@@ -104,11 +106,15 @@ def run(args: argparse.Namespace) -> int:
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     # checked before any work: the metrics never overwrite the results file (or any other input)
-    out_dir = Path(args.out) if args.out else Path(args.results).resolve().parent
-    flag = "--out" if args.out else "--results (metrics.json goes beside it; give --out)"
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"{flag} {out_dir}: is a file, not a folder")
-    out_file = output_file(out_dir / "metrics.json", flag, inputs=[args.results])
+    if args.out:
+        out_dir = Path(args.out)
+        if out_dir.exists() and not out_dir.is_dir():
+            raise ConfigError(f"--out {out_dir}: is a file, not a folder")
+        out_file = output_file(out_dir / "metrics.json", "--out", inputs=[args.results])
+    else:
+        results = Path(args.results).resolve()
+        out_file = output_file(results.with_name(results.stem + ".metrics.json"),
+                               "--results (NAME.metrics.json goes beside it; give --out)", inputs=[args.results])
     dataset = open_dataset(args.data, split=args.split)  # V2X-Seq-SPD or V2X-Sim 2.0
     if len(dataset) == 0:
         raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to evaluate")
