@@ -68,8 +68,13 @@ class ProjectedSide:
     def normalise(self, offsets_m: Tensor | None) -> Tensor:
         """(B, Q, K, 2) pseudo-image (u, v) after adding the (B, Q, 2) metric CEC offsets."""
         xy = self.ref_xy if offsets_m is None else self.ref_xy + offsets_m.unsqueeze(2).to(self.ref_xy.dtype)
-        g = self.grid
-        return torch.stack([(xy[..., 0] - g.x_min) / g.size_x, (xy[..., 1] - g.y_min) / g.size_y], dim=-1)
+        return normalise_to_grid(xy, self.grid)
+
+
+def normalise_to_grid(xy: Tensor, grid: BEVGrid) -> Tensor:
+    """(..., 2) metres in a side's frame -> (..., 2) normalised (u, v) over that side's own range (0 / 1 = its
+    outer edges)."""
+    return torch.stack([(xy[..., 0] - grid.x_min) / grid.size_x, (xy[..., 1] - grid.y_min) / grid.size_y], dim=-1)
 
 
 def height_anchor_points(grid: BEVGrid, anchors: int) -> Tensor:

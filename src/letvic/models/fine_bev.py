@@ -24,19 +24,16 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from letvic.geometry.bev_grid import BEVGrid
-from letvic.models.attention_vic import SideFeatures, inside_mask, project_anchors
+from letvic.models.attention_vic import (SideFeatures, height_anchor_points, inside_mask, normalise_to_grid,
+                                         project_anchors)
 from letvic.models.cec import sample_level
 
 
 def fine_cell_centres(grid: BEVGrid, shape: tuple[int, int]) -> Tensor:
     """(h * w, 1, 3) float64 metres: centres of an h x w grid over ``grid``'s x, y range (row-major, rows =
-    y), at the middle of its height range."""
+    y), at the middle of its height range (one height anchor)."""
     h, w = shape
-    xs = grid.x_min + (torch.arange(w, dtype=torch.float64) + 0.5) * (grid.size_x / w)
-    ys = grid.y_min + (torch.arange(h, dtype=torch.float64) + 0.5) * (grid.size_y / h)
-    yy, xx = torch.meshgrid(ys, xs, indexing="ij")
-    zz = torch.full_like(xx, 0.5 * (grid.z_min + grid.z_max))
-    return torch.stack([xx, yy, zz], dim=-1).reshape(h * w, 1, 3)
+    return height_anchor_points(grid.with_cell((grid.size_x / w, grid.size_y / h)), 1)
 
 
 class FineBEV(nn.Module):
@@ -87,8 +84,7 @@ class FineBEV(nn.Module):
         if centres is None:
             centres = self._centres[shape] = fine_cell_centres(self.grid, shape)
         xy = project_anchors(centres, side.T_side_from_veh.to(device))  # (B, h*w, 1, 2) metres, side frame
-        g = side.grid
-        uv = torch.stack([(xy[..., 0] - g.x_min) / g.size_x, (xy[..., 1] - g.y_min) / g.size_y], dim=-1)
+        uv = normalise_to_grid(xy, side.grid)
         seen = inside_mask(uv)  # (B, h*w)
         if side.valid is not None:
             seen = seen & side.valid.to(device=device, dtype=torch.bool)[:, None]
