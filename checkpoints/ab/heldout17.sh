@@ -4,14 +4,16 @@
 # scene of the seed-0 data the models were trained and chosen on), all 20 put in the val split (2400 frames, 5x the
 # suite's val), then Table I's latency suite at 0 ms on them with the shipped checkpoints (or MODELS=... / ASSETS=...).
 #   bash checkpoints/ab/heldout17.sh [OUT]        (default bench_s17_heldout)
+#   TABLE_ONLY=1 bash checkpoints/ab/heldout17.sh [OUT]   (the per-class table of a finished OUT only)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
 export OMP_NUM_THREADS=1
 ROOT=${ROOT:-/work/data/sim_heldout_s1}
 out=${1:-bench_s17_heldout}
-[ -f "$ROOT/cooperative-split-data-spd.json" ] || letvic simulate "$ROOT" --preset benchmark --seed 1 --no-progress
-python - "$ROOT/cooperative-split-data-spd.json" <<'PY'
+if [ -z "${TABLE_ONLY:-}" ]; then
+  [ -f "$ROOT/cooperative-split-data-spd.json" ] || letvic simulate "$ROOT" --preset benchmark --seed 1 --no-progress
+  python - "$ROOT/cooperative-split-data-spd.json" <<'PY'
 import json, sys
 path = sys.argv[1]
 split = json.load(open(path))
@@ -19,6 +21,26 @@ for key, parts in split.items():  # every sequence and frame of every part into 
     split[key] = {"train": [], "val": sorted(x for ids in parts.values() for x in ids), "test": []}
 json.dump(split, open(path, "w"))
 PY
-models=${MODELS:-letvic_small,letv_small,pointpillars_small_early,pointpillars_small_vehicle,pointpillars_small_late,pointpillars_small_intermediate}
-letvic benchmark --data "$ROOT" --split val --suite latency --latencies 0 --models "$models" --out "$out" --threads 1 \
-  --visual-frames 0 --no-progress ${ASSETS:+--assets "$ASSETS"}
+  models=${MODELS:-letvic_small,letv_small,pointpillars_small_early,pointpillars_small_vehicle,pointpillars_small_late,pointpillars_small_intermediate}
+  letvic benchmark --data "$ROOT" --split val --suite latency --latencies 0 --models "$models" --out "$out" --threads 1 \
+    --visual-frames 0 --no-progress ${ASSETS:+--assets "$ASSETS"}
+fi
+python - "$out" <<'PY'
+import json, sys
+from pathlib import Path
+names = {"letvic_small": "LET-VIC", "letv_small": "LET-V", "pointpillars_small_early": "PointPillars (early) + AB3DMOT",
+         "pointpillars_small_late": "PointPillars (late) + AB3DMOT",
+         "pointpillars_small_intermediate": "PointPillars (intermediate) + AB3DMOT",
+         "pointpillars_small_vehicle": "PointPillars (vehicle) + AB3DMOT"}
+print("| model | mAP | AMOTA | AMOTP | IDS | car AP / AMOTA | pedestrian AP / AMOTA | bicycle AP / AMOTA | cone AP |")
+print("|---|---|---|---|---|---|---|---|---|")
+for key, name in names.items():
+    path = Path(sys.argv[1]) / "track" / "main" / key / "0ms" / "metrics.json"
+    if not path.is_file():
+        continue
+    s = json.loads(path.read_text())["summary"]
+    pc = s["per_class"]
+    both = lambda c: f"{pc[c]['AP']:.3f} / {pc[c]['AMOTA']:.3f}"
+    print(f"| {name} | {s['mAP']:.3f} | {s['AMOTA']:.3f} | {s['AMOTP']:.3f} | {int(s['IDS'])} | {both('car')} | "
+          f"{both('pedestrian')} | {both('bicycle')} | {pc['traffic_cone']['AP']:.3f} |")
+PY
