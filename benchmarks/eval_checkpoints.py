@@ -4,8 +4,10 @@ mAP, AMOTA, AMOTP, IDS, and the car row that docs/training.md follows (AP, AP at
 ATE, AOE, AVE) plus every class's AP - the same numbers as ``letvic track`` + ``letvic evaluate``.
 
 Usage: python benchmarks/eval_checkpoints.py CKPT [CKPT ...] --data ROOT [--split val] [--latency-frames K]
-       [--threads 1] [--json] [--set tracking.KEY=VALUE ...]
+       [--threads 1] [--json] [--no-infrastructure] [--set tracking.KEY=VALUE ...]
 
+``--no-infrastructure``: every frame without its infrastructure sweep (``letvic.data.vehicle_only``), so a LET-VIC
+checkpoint runs vehicle-only throughout - what it is worth with the V2X link down.
 ``--set`` changes the inference lifecycle (``TrackingConfig``) of every checkpoint, e.g.
 ``--set tracking.refresh_radius=0.5``; other keys are refused (they would not match the weights).
 """
@@ -19,6 +21,7 @@ import sys
 import torch
 
 from letvic.data.spd_reader import SPDDataset
+from letvic.data.vehicle_only import VehicleOnly
 from letvic.engine.inference import track_dataset, with_tracking_overrides
 from letvic.engine.trainer import load_model
 from letvic.errors import LetvicError
@@ -51,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", default="val")
     p.add_argument("--latency-frames", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--no-infrastructure", action="store_true",
+                   help="drop every infrastructure sweep (vehicle-only inference, the V2X link down)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="tracking.KEY=VALUE",
                    help="inference lifecycle override (repeatable)")
@@ -58,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     try:
         dataset = SPDDataset(args.data, split=args.split, latency_frames=args.latency_frames)
+        if args.no_infrastructure:
+            dataset = VehicleOnly(dataset)
         gt = ground_truth_from_spd(args.data, args.split)
         for ckpt in args.checkpoints:
             f = figures(ckpt, dataset, gt, args.overrides)

@@ -11,8 +11,10 @@ Per class it counts: ``gt`` objects, ``matched`` (``by_track``: a track query ca
 ``by_birth``: a detect query born this frame), ``crowded`` (two or more reported tracks within the radius),
 and ``switches`` - a matched object whose track id differs from the one it last had - split by what became of
 the old identity: still reported elsewhere (``old_reported``: the track drifted off and a new one was born on
-the object), alive but below the report score (``old_unreported``), or dead (``old_dead``). This is the table of
-docs/training.md "Round 7".
+the object), alive but below the report score (``old_unreported``), or dead (``old_dead``); and ``side_changed``:
+the switches where the labelling side of the object (``from_side``: veh / inf / veh_inf, cooperative labels)
+differs from the one at its previous match - the object entered or left what one side sees. This is the table
+of docs/training.md "Round 7" (``side_changed``: session 18).
 
 Usage: python benchmarks/identity_switches.py CKPT --data ROOT [--split val] [--sequences 1] [--match-m 2]
        [--set tracking.KEY=VALUE ...] [--threads 1] [--json]
@@ -34,7 +36,7 @@ from letvic.errors import LetvicError
 from letvic.models.lifecycle import Lifecycle
 
 COLUMNS = ("gt", "matched", "by_track", "by_birth", "missed", "crowded", "switches", "old_reported",
-           "old_unreported", "old_dead")
+           "old_unreported", "old_dead", "side_changed")
 
 
 def identity_switches(checkpoint: str, data: str, split: str, sequences: int, match_m: float,
@@ -52,8 +54,11 @@ def identity_switches(checkpoint: str, data: str, split: str, sequences: int, ma
         for seq in sorted(by_sequence)[:sequences]:
             state = model.initial_state()
             last_id: dict[str, int] = {}
+            last_side: dict[str, str] = {}
             for index in by_sequence[seq]:
-                inputs = model.prepare(dataset[index], state)
+                frame = dataset[index]
+                side_of = dict(zip(frame.gt.track_id.tolist(), frame.gt.from_side.tolist()))
+                inputs = model.prepare(frame, state)
                 out = model.step(inputs, state, lifecycle)
                 state = out.state
                 rep = out.report.nonzero().flatten()
@@ -79,7 +84,9 @@ def identity_switches(checkpoint: str, data: str, split: str, sequences: int, ma
                         c["switches"] += 1
                         c["old_reported" if old in reported_ids else "old_unreported" if old in alive_ids
                           else "old_dead"] += 1
+                        c["side_changed"] += int(side_of.get(key, "") != last_side.get(key, ""))
                     last_id[key] = now
+                    last_side[key] = side_of.get(key, "")
     return {name: {col: c[col] for col in COLUMNS} for name, c in sorted(counts.items())}
 
 

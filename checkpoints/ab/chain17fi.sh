@@ -4,8 +4,10 @@
 # val at 600) from LET-VIC's round-12 detection stage (the new modules start at zero, so at step 0 every arm is that
 # model): arm "off" (the control; SEED=11 is chain16fe.sh backbone), "on" (model.decoder.fine_bev_infrastructure),
 # "gate" (model.encoder.side_gate), "both"; and a throughput arm, "features" (freeze_features=true: the trunk and
-# what the encoder's cross-attention samples are fixed too).
-#   SEED=11 bash checkpoints/ab/chain17fi.sh off|on|gate|both|features      (SRC=... a frozen copy of src)
+# what the encoder's cross-attention samples are fixed too). Session 18: arm "drop" (clips.infrastructure_dropout=DROP,
+# default 0.3: that share of the clips comes without its infrastructure sweeps), out runs/ab/fi17_drop<DROP>_s<seed>;
+# arm "content" (model.encoder.content_gate: the side weights from what each side sampled). TAG=... suffixes the out.
+#   SEED=11 bash checkpoints/ab/chain17fi.sh off|on|gate|both|features|drop|content      (SRC=... a frozen copy of src)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -15,18 +17,24 @@ arm=$1
 seed=${SEED:-11}
 fine=false
 gate=false
+content=false
 features=false
+drop=0
+name=$arm
 case "$arm" in
   off) ;;
   on) fine=true ;;
   gate) gate=true ;;
   both) fine=true; gate=true ;;
   features) features=true ;;
-  *) echo "arm: off, on, gate, both or features" >&2; exit 2 ;;
+  drop) drop=${DROP:-0.3}; name=drop$drop ;;
+  content) content=true ;;
+  *) echo "arm: off, on, gate, both, features, drop or content" >&2; exit 2 ;;
 esac
 PYTHONPATH=$SRC letvic train --data /work/data/sim_benchmark_x52 --preset small --set threads=1 --set num_workers=1 \
   --set log_every=20 --no-progress --set max_iters=${STEPS:-600} --set optim.warmup_iters=20 --set optim.lr=5e-5 \
   --set freeze_backbone=true --set freeze_features=$features --set checkpoint_every=100 --set val_every=${VAL_EVERY:-600} --set seed=$seed \
-  --set model.decoder.fine_bev_infrastructure=$fine --set model.encoder.side_gate=$gate \
+  --set clips.infrastructure_dropout=$drop --set model.decoder.fine_bev_infrastructure=$fine --set model.encoder.side_gate=$gate \
+  --set model.encoder.content_gate=$content \
   --set model.tracking.refresh_min_m=2 \
-  --set init_from=runs/ab/det12c_letvic/final.safetensors --out runs/ab/fi17_${arm}_s$seed
+  --set init_from=runs/ab/det12c_letvic/final.safetensors --out runs/ab/fi17_${name}_s$seed${TAG:-}

@@ -1,3 +1,4 @@
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -46,3 +47,33 @@ def test_bad_config():
         ClipConfig(length=0)
     with pytest.raises(ConfigError):
         ClipConfig(latency_frames=())
+    for p in (-0.1, 1.5):
+        with pytest.raises(ConfigError, match="infrastructure_dropout"):
+            ClipConfig(infrastructure_dropout=p)
+
+
+def test_infrastructure_dropout():
+    base = ClipConfig(length=2, latency_frames=(0,))
+    kept = ClipDataset(FIXTURE, None, base, seed=3)
+    full = [i for i in range(len(kept)) if all(f.infrastructure is not None for f in kept[i].frames)]
+    assert len(full) >= 3  # the fixture has clips with every infrastructure frame present
+    none = ClipDataset(FIXTURE, None, replace(base, infrastructure_dropout=1.0), seed=3)
+    for i in full:
+        for f, ref in zip(none[i].frames, kept[i].frames):
+            assert f.infrastructure is None and f.T_veh_from_inf is None and f.latency_s == 0.0
+            np.testing.assert_array_equal(f.vehicle.points, ref.vehicle.points)  # the same draws otherwise
+            np.testing.assert_array_equal(f.gt.boxes.center, ref.gt.boxes.center)
+    half = ClipDataset(FIXTURE, None, replace(base, infrastructure_dropout=0.5), seed=3)
+    dropped = []
+    for epoch in range(16):
+        half.set_epoch(epoch)
+        kept.set_epoch(epoch)
+        for i in full:
+            clip, ref = half[i], kept[i]
+            gone = clip.frames[-1].infrastructure is None
+            assert all((f.infrastructure is None) == gone for f in clip.frames)  # the whole clip or nothing
+            if not gone:
+                np.testing.assert_array_equal(clip.frames[-1].infrastructure.points,
+                                              ref.frames[-1].infrastructure.points)
+            dropped.append(gone)
+    assert 0.25 < np.mean(dropped) < 0.75

@@ -87,6 +87,7 @@ def test_identity_switches_counts_add_up(tmp_path, capsys, load_script):
         assert row["matched"] + row["missed"] == row["gt"]
         assert row["by_track"] + row["by_birth"] == row["matched"]
         assert row["old_reported"] + row["old_unreported"] + row["old_dead"] == row["switches"]
+        assert 0 <= row["side_changed"] <= row["switches"]
     # every query reported and a 1 km radius: every object with a reported query of its class is matched
     assert sum(r["matched"] for r in table.values()) > 0
     assert script.main([str(ckpt), "--data", str(FIXTURE), "--match-m", "0"]) == 1

@@ -180,15 +180,16 @@ def test_freeze_features_keeps_the_sampled_maps_fixed_and_trains_the_rest_of_the
     assert all(not m.training for m in frozen_modules(run.model, features=True)) and run.model.encoder.training
 
 
-def test_init_from_weights_without_the_zero_started_modules_starts_them_at_zero(tmp_path):
+@pytest.mark.parametrize("gate", ["side_gate", "content_gate"])
+def test_init_from_weights_without_the_zero_started_modules_starts_them_at_zero(tmp_path, gate):
     fine = ["model.decoder.query_init=bev_heatmap", "model.decoder.fine_bev=true", "model.encoder.bev_shape=16,16"]
     first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1", *fine]), progress=False)
     second = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0", *fine,
                                                   "model.decoder.fine_bev_infrastructure=true",
-                                                  "model.encoder.side_gate=true",
+                                                  f"model.encoder.{gate}=true",
                                                   f"init_from={first.final_weights}"]), progress=False)
     state = second.model.state_dict()
-    for pattern in ("fine_bev.infrastructure.", ".cross_attn.side_gate."):
+    for pattern in ("fine_bev.infrastructure.", f".cross_attn.{gate}"):
         term = {k: v for k, v in state.items() if pattern in k}
         assert term and all(v.abs().sum() == 0 for v in term.values()), pattern
     a = first.model.state_dict()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 
 from letvic.geometry.bev_grid import BEVGrid
@@ -161,3 +162,48 @@ def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
     gated.train()
     gated(q, pos, [veh, inf]).square().mean().backward()
     assert gated.side_gate.weight.grad.abs().sum() > 0
+
+
+def test_content_gate_starts_as_the_mean_and_follows_what_each_side_sampled():
+    gen = torch.Generator().manual_seed(5)
+    plain = module()
+    gated = VICCrossAttention(C, 2, LEVELS, 4, 2, content_gate_sides=2).eval()
+    state = plain.state_dict()
+    state |= {k: v for k, v in gated.state_dict().items() if k.startswith("content_gate")}
+    gated.load_state_dict(state)
+    veh = side(VEH, transform(), gen, b=2)
+    inf = side(INF, transform(0.1, 4.0, 1.0), gen, b=2)
+    q = torch.randn(2, 256, C, generator=gen)
+    pos = torch.randn(1, 256, C, generator=gen)
+    torch.testing.assert_close(gated(q, pos, [veh, inf]), plain(q, pos, [veh, inf]), atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(gated(q, pos, [veh]), plain(q, pos, [veh]), rtol=0, atol=0)
+
+    def raw(vic, sides):
+        out = vic(q, pos, sides) - q
+        return torch.linalg.solve(vic.output_proj.weight, (out - vic.output_proj.bias).transpose(1, 2)).transpose(1, 2)
+
+    r_veh, r_inf = raw(gated, [veh]), raw(gated, [inf])
+    seen = inside_mask(inf.normalise(None)).unsqueeze(-1)
+    # a large per-side bias picks one side per head: head 0 the infrastructure (where it sees), head 1 the vehicle
+    with torch.no_grad():
+        gated.content_gate_bias.copy_(torch.tensor([[-50.0, 50.0], [50.0, -50.0]]))
+    r_both = raw(gated, [veh, inf])
+    half = C // 2
+    torch.testing.assert_close(r_both[..., half:], r_veh[..., half:], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(r_both[..., :half], torch.where(seen, r_inf[..., :half], r_veh[..., :half]),
+                               atol=1e-4, rtol=1e-4)
+    # the logits read the samples: a weight on the sample's channels changes the mix where both sides are seen
+    with torch.no_grad():
+        gated.content_gate_bias.zero_()
+        gated.content_gate.weight.normal_(generator=gen)
+    moved = raw(gated, [veh, inf])
+    mean = torch.where(seen, (r_veh + r_inf) / 2, r_veh)
+    assert (moved - mean)[seen.expand_as(mean)].abs().max() > 1e-3
+    torch.testing.assert_close(moved[~seen.expand_as(moved)], r_veh[~seen.expand_as(r_veh)], atol=1e-4, rtol=1e-4)
+    with torch.no_grad():
+        gated.content_gate.weight.zero_()
+    gated.train()
+    gated(q, pos, [veh, inf]).square().mean().backward()
+    assert gated.content_gate.weight.grad.abs().sum() > 0 and gated.content_gate_bias.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="exclude"):
+        VICCrossAttention(C, 2, LEVELS, 4, 2, side_gate_sides=2, content_gate_sides=2)

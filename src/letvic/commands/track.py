@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--message-bytes", action="store_true",
                    help="also measure the serialised message of every infrastructure sweep used (bytes per frame: "
                         "median and range printed, per-frame sizes written to OUT.message.json)")
+    p.add_argument("--no-infrastructure", action="store_true",
+                   help="drop every infrastructure sweep: vehicle-only inference, as with the V2X link down")
     p.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:N")
     p.add_argument("--record", default=None, metavar="FILE",
                    help="also record the run in 3-D over time: FILE.rrd (Rerun) or FILE.mcap (Foxglove); needs "
@@ -99,6 +101,10 @@ def run(args: argparse.Namespace) -> int:
         from letvic.errors import ConfigError
 
         raise ConfigError(f"--data {args.data}: split {args.split!r} has no frames; nothing to track")
+    if args.no_infrastructure:
+        from letvic.data.vehicle_only import VehicleOnly
+
+        ds = VehicleOnly(ds)
     meter = MessageMeter(model) if args.message_bytes else None
     run_ = track_dataset(model, ds, progress=not args.no_progress, meter=meter)
     tracking, detection = write_result_pair(out, results_from_predictions(run_.tracking, "tracking"),

@@ -8,7 +8,7 @@ virtual LiDAR), "world".
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -212,6 +212,10 @@ class CooperativeFrame:
     @property
     def T_inf_from_veh(self) -> np.ndarray | None:
         return None if self.T_veh_from_inf is None else invert(self.T_veh_from_inf)
+
+    def vehicle_only(self) -> CooperativeFrame:
+        """This frame without its infrastructure sweep (as when the V2X link drops): latency 0, GT unchanged."""
+        return replace(self, infrastructure=None, T_veh_from_inf=None, latency_s=0.0)
 
 
 @dataclass

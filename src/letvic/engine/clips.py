@@ -2,7 +2,8 @@
 
 Every window of ``length`` consecutive entries of a sequence is one sample (stride ``stride``). The
 infrastructure delay of a clip is drawn from ``latency_frames`` (the release's "robust training"
-union of k = 0..3) or fixed when the tuple has one value; one reader per latency value
+union of k = 0..3) or fixed when the tuple has one value, and with ``infrastructure_dropout`` a clip
+may come without its infrastructure sweeps; one reader per latency value
 (:func:`letvic.data.formats.open_dataset`: V2X-Seq-SPD or V2X-Sim 2.0) pairs the frames. Randomness
 (latency, augmentation) is a pure function of (seed, epoch, index), so a resumed run sees exactly the same clips.
 """
@@ -31,6 +32,10 @@ class ClipConfig:
     latency_frames: the set the clip's delay k is drawn from (uniformly).
     latency_convention: pairing convention of the delayed infrastructure frame.
     augment: global per-clip augmentation (``AugmentConfig.off()`` for validation).
+    infrastructure_dropout: probability that a clip is served without its infrastructure sweeps (every
+        frame vehicle-only, as when the V2X link drops; the ground truth stays the cooperative one). 0 keeps
+        every clip as read; the draw comes after the latency and augmentation draws, so the clips it keeps
+        are the same as with 0.
     """
 
     length: int = 3
@@ -38,10 +43,14 @@ class ClipConfig:
     latency_frames: tuple[int, ...] = (0, 1, 2, 3)
     latency_convention: LatencyConvention = LatencyConvention.LETVIC
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    infrastructure_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         if self.length < 1 or self.stride < 1:
             raise ConfigError(f"clip length and stride must be >= 1, got {self.length}, {self.stride}")
+        if not 0.0 <= self.infrastructure_dropout <= 1.0:
+            raise ConfigError(f"clips.infrastructure_dropout must be a probability in [0, 1], "
+                              f"got {self.infrastructure_dropout}")
         if not self.latency_frames or min(self.latency_frames) < 0:
             raise ConfigError(f"latency_frames must be a non-empty set of k >= 0, got {self.latency_frames}")
 
@@ -84,8 +93,15 @@ class ClipDataset(torch.utils.data.Dataset):
         seq, start = self.windows[index]
         rng = np.random.default_rng([self.seed, self.epoch, index])
         k = int(rng.choice(sorted(self.readers)))
-        clip = self.readers[k].clip(seq, start, self.config.length)
-        return augment_clip(clip, self.config.augment, rng)
+        clip = augment_clip(self.readers[k].clip(seq, start, self.config.length), self.config.augment, rng)
+        if self.config.infrastructure_dropout > 0 and rng.random() < self.config.infrastructure_dropout:
+            clip = without_infrastructure(clip)
+        return clip
+
+
+def without_infrastructure(clip: Clip) -> Clip:
+    """``clip`` with every frame's infrastructure sweep removed (vehicle-only; latency 0, GT unchanged)."""
+    return Clip(clip.sequence_id, [f.vehicle_only() for f in clip.frames])
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,8 @@ from letvic.overrides import apply_overrides, from_dict, to_dict
 
 #: state-dict key patterns (regular expressions) that ``init_from`` weights may lack: the modules they name then
 #: start from their own initialisation (see :func:`train`)
-FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", r"\.cross_attn\.side_gate\.")
+FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", r"\.cross_attn\.side_gate\.",
+              r"\.cross_attn\.content_gate")
 
 
 class Architecture(enum.Enum):

@@ -11,7 +11,10 @@ A non-vehicle side whose K reference points all fall outside (0, 1)^2 (or which 
 sample, ``SideFeatures.valid``) is masked; the output is ``(veh + sum_s mask_s * side_s) / (1 + sum_s
 mask_s)``, then projected and added to the query. Queries no frame of a side sees are not sampled.
 With a side gate (``BEVEncoderConfig.side_gate``) the fixed mean becomes, per head, a softmax over the
-unmasked sides of ``Linear(query + pos)`` (zero-initialised, so it starts as the mean).
+unmasked sides of ``Linear(query + pos)`` (zero-initialised, so it starts as the mean). With a content gate
+(``BEVEncoderConfig.content_gate``) the logits of side ``s`` are ``Linear(sampled_s) + bias_s`` instead - what
+that side sampled for the query, so a query can lean away from a side whose sample holds nothing of its object
+(an object only the vehicle sees); also zero-initialised.
 """
 
 from __future__ import annotations
@@ -105,8 +108,10 @@ class VICCrossAttention(nn.Module):
     """Multi-side, multi-level deformable cross-attention of BEV queries (one encoder layer's)."""
 
     def __init__(self, embed_dims: int, num_heads: int, num_levels: int, num_points: int, height_anchors: int,
-                 dropout: float = 0.0, query_chunk: int | None = None, side_gate_sides: int = 0) -> None:
-        """``side_gate_sides``: the most sides a side gate weighs (0: no gate, the fixed mean)."""
+                 dropout: float = 0.0, query_chunk: int | None = None, side_gate_sides: int = 0,
+                 content_gate_sides: int = 0) -> None:
+        """``side_gate_sides`` / ``content_gate_sides``: the most sides a side gate (logits from the query) / a
+        content gate (logits from each side's sample) weighs; 0: no such gate. At most one of them."""
         super().__init__()
         if embed_dims % num_heads:
             raise ValueError(f"embed_dims {embed_dims} must be divisible by num_heads {num_heads}")
@@ -121,10 +126,16 @@ class VICCrossAttention(nn.Module):
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
         self.dropout = nn.Dropout(dropout)
+        if side_gate_sides and content_gate_sides:
+            raise ValueError("a side gate and a content gate exclude each other")
         self.side_gate = nn.Linear(embed_dims, side_gate_sides * num_heads) if side_gate_sides else None
-        if self.side_gate is not None:
-            nn.init.zeros_(self.side_gate.weight)
-            nn.init.zeros_(self.side_gate.bias)
+        self.content_gate = nn.Linear(embed_dims, num_heads) if content_gate_sides else None
+        self.content_gate_bias = (nn.Parameter(torch.zeros(content_gate_sides, num_heads)) if content_gate_sides
+                                  else None)
+        for gate in (self.side_gate, self.content_gate):
+            if gate is not None:
+                nn.init.zeros_(gate.weight)
+                nn.init.zeros_(gate.bias)
         nn.init.zeros_(self.sampling_offsets.weight)
         _init_direction_bias(self.sampling_offsets.bias, num_heads, num_levels, num_points)
         nn.init.zeros_(self.attention_weights.weight)
@@ -198,20 +209,26 @@ class VICCrossAttention(nn.Module):
         return query + self.dropout(self.output_proj(self._combine(qp, outs, masks)))
 
     def _combine(self, qp: Tensor, outs: list[Tensor], masks: list[Tensor]) -> Tensor:
-        """Per query, the mean of the sides that see it, or with the side gate their softmax-weighted sum per
-        head. outs: (B, Q, C) per sampled side (vehicle first), masks: (B, Q) bool."""
-        if self.side_gate is None or len(outs) == 1:
+        """Per query, the mean of the sides that see it, or with a gate their softmax-weighted sum per head.
+        outs: (B, Q, C) per sampled side (vehicle first), masks: (B, Q) bool."""
+        if (self.side_gate is None and self.content_gate is None) or len(outs) == 1:
             acc, count = outs[0], masks[0].unsqueeze(-1).to(outs[0].dtype)
             for out, mask in zip(outs[1:], masks[1:]):
                 maskf = mask.unsqueeze(-1).to(out.dtype)
                 acc, count = acc + maskf * out, count + maskf
             return acc / count.clamp(min=1.0)
         b, q, c = outs[0].shape
-        m = self.num_heads
-        if len(outs) * m > self.side_gate.out_features:
-            raise ValueError(f"the side gate weighs at most {self.side_gate.out_features // m} sides, got {len(outs)}")
-        logits = self.side_gate(qp).view(b, q, -1, m)[:, :, : len(outs)]  # (B, Q, S, M)
+        m, n = self.num_heads, len(outs)
+        if self.side_gate is not None:
+            if n * m > self.side_gate.out_features:
+                raise ValueError(f"the side gate weighs at most {self.side_gate.out_features // m} sides, got {n}")
+            logits = self.side_gate(qp).view(b, q, -1, m)[:, :, :n]  # (B, Q, S, M)
+        else:
+            assert self.content_gate is not None and self.content_gate_bias is not None
+            if n > self.content_gate_bias.shape[0]:
+                raise ValueError(f"the content gate weighs at most {self.content_gate_bias.shape[0]} sides, got {n}")
+            logits = torch.stack([self.content_gate(o) for o in outs], dim=2) + self.content_gate_bias[:n]
         seen = torch.stack(masks, dim=2).unsqueeze(-1)  # (B, Q, S, 1)
         w = logits.float().masked_fill(~seen, float("-inf")).softmax(2).to(outs[0].dtype)
-        stacked = torch.stack(outs, dim=2).view(b, q, len(outs), m, c // m)
+        stacked = torch.stack(outs, dim=2).view(b, q, n, m, c // m)
         return (stacked * w.unsqueeze(-1)).sum(2).reshape(b, q, c)

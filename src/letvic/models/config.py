@@ -130,6 +130,9 @@ class BEVEncoderConfig:
         side_gate: VIC cross-attention weighs the sides a query sees per head by a softmax over
             ``Linear(query + pos)`` (zero-initialised: the released mean of the sides to start with) instead
             of the fixed mean - so a query can lean on the side that sees its object.
+        content_gate: the same softmax over sides, its logits from what each side sampled for the query
+            (``Linear(sample) + per-side bias``, zero-initialised) - so a query can lean away from a side whose
+            sample holds nothing of its object. Excludes ``side_gate``.
         use_prev_bev_at_inference: carry the previous BEV at inference (the release does not; False
             only to reproduce it).
     """
@@ -147,6 +150,7 @@ class BEVEncoderConfig:
     cec: CECMode = CECMode.GLOBAL
     query_chunk: int = 10000
     side_gate: bool = False
+    content_gate: bool = False
     use_prev_bev_at_inference: bool = True
 
     @property
@@ -344,6 +348,8 @@ class ModelConfig:
             raise ConfigError("decoder.heatmap_offset / decoder.heatmap_score need decoder.query_init=bev_heatmap")
         if self.decoder.fine_bev_infrastructure and not self.decoder.fine_bev:
             raise ConfigError("decoder.fine_bev_infrastructure needs decoder.fine_bev=true")
+        if self.encoder.side_gate and self.encoder.content_gate:
+            raise ConfigError("encoder.side_gate and encoder.content_gate exclude each other: set one")
         if self.decoder.fine_bev:
             veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
             if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):

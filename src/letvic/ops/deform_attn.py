@@ -116,13 +116,16 @@ def _chunk_forward(level_maps: tuple[Tensor, ...], locations: Tensor, weights: T
     """One query chunk. locations (B, q, M, L, P, 2), weights (B, q, M, L, P) -> (B * M, D, q)."""
     b, q, m, n_levels, p, _ = locations.shape
     dtype = level_maps[0].dtype
-    # One contiguous copy per chunk, level-major: grid_sample is about 2x slower on strided grids.
-    grid = (2.0 * locations.to(dtype) - 1.0).permute(3, 0, 2, 1, 4, 5).reshape(n_levels, b * m, q, p, 2)
-    wts = weights.to(dtype).permute(3, 0, 2, 1, 4).reshape(n_levels, b * m, 1, q, p)
+    # One contiguous copy per chunk, level-major and point-major: grid_sample is about 2x slower on strided
+    # grids, and a (P, q) sample sums its points over a non-innermost dim, which the weighting and its
+    # backward vectorise along q (with (q, P) the sum runs over an innermost dim of 2-8: slower on CPU,
+    # docs/training.md "Throughput", session 18).
+    grid = (2.0 * locations.to(dtype) - 1.0).permute(3, 0, 2, 4, 1, 5).reshape(n_levels, b * m, p, q, 2)
+    wts = weights.to(dtype).permute(3, 0, 2, 4, 1).reshape(n_levels, b * m, 1, p, q)
     out = None
     for lvl, level_map in enumerate(level_maps):
-        s = _sample(level_map, grid[lvl])  # (B*M, D, q, P)
-        contrib = (s * wts[lvl]).sum(-1)  # (B*M, D, q)
+        s = _sample(level_map, grid[lvl])  # (B*M, D, P, q)
+        contrib = (s * wts[lvl]).sum(2)  # (B*M, D, q)
         out = contrib if out is None else out + contrib
     assert out is not None
     return out
