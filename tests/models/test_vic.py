@@ -129,12 +129,14 @@ def test_sampling_locations_stay_float32_under_bf16():
     torch.testing.assert_close(loc, torch.full_like(loc, 0.123456789))
 
 
-def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
-    gen = torch.Generator().manual_seed(4)
+def _zero_started_gate(seed: int, prefix: str, **gate):
+    """A gated cross-attention with a plain one's weights (its gate at its zero start), two sides, queries, and
+    ``raw``: a call's output before its output projection. Asserts that the gate starts as the plain mean."""
+    gen = torch.Generator().manual_seed(seed)
     plain = module()
-    gated = VICCrossAttention(C, 2, LEVELS, 4, 2, side_gate_sides=2).eval()
+    gated = VICCrossAttention(C, 2, LEVELS, 4, 2, **gate).eval()
     state = plain.state_dict()
-    state |= {k: v for k, v in gated.state_dict().items() if k.startswith("side_gate.")}
+    state |= {k: v for k, v in gated.state_dict().items() if k.startswith(prefix)}
     gated.load_state_dict(state)
     veh = side(VEH, transform(), gen, b=2)
     inf = side(INF, transform(0.1, 4.0, 1.0), gen, b=2)
@@ -143,19 +145,30 @@ def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
     torch.testing.assert_close(gated(q, pos, [veh, inf]), plain(q, pos, [veh, inf]), atol=1e-6, rtol=1e-6)
     torch.testing.assert_close(gated(q, pos, [veh]), plain(q, pos, [veh]), rtol=0, atol=0)
 
-    def raw(vic, sides):
-        out = vic(q, pos, sides) - q
-        return torch.linalg.solve(vic.output_proj.weight, (out - vic.output_proj.bias).transpose(1, 2)).transpose(1, 2)
+    def raw(sides):
+        out = gated(q, pos, sides) - q
+        w, b = gated.output_proj.weight, gated.output_proj.bias
+        return torch.linalg.solve(w, (out - b).transpose(1, 2)).transpose(1, 2)
 
+    seen = inside_mask(inf.normalise(None)).unsqueeze(-1)
+    return gated, veh, inf, (q, pos), raw, seen, gen
+
+
+def _one_side_per_head(raw, veh, inf, seen) -> None:
+    """Head 0 takes the infrastructure where it sees, head 1 the vehicle."""
+    r_veh, r_inf, r_both = raw([veh]), raw([inf]), raw([veh, inf])
+    half = C // 2
+    torch.testing.assert_close(r_both[..., half:], r_veh[..., half:], atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(r_both[..., :half], torch.where(seen, r_inf[..., :half], r_veh[..., :half]),
+                               atol=1e-4, rtol=1e-4)
+
+
+def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
+    gated, veh, inf, (q, pos), raw, seen, _ = _zero_started_gate(4, "side_gate.", side_gate_sides=2)
     # gate logits: head 0 all on the infrastructure, head 1 all on the vehicle (bias only; layout (side, head))
     with torch.no_grad():
         gated.side_gate.bias.copy_(torch.tensor([-50.0, 50.0, 50.0, -50.0]))
-    r_veh, r_inf, r_both = raw(gated, [veh]), raw(gated, [inf]), raw(gated, [veh, inf])
-    seen = inside_mask(inf.normalise(None)).unsqueeze(-1)
-    half = C // 2
-    torch.testing.assert_close(r_both[..., half:], r_veh[..., half:], atol=1e-4, rtol=1e-4)  # head 1: vehicle
-    expected0 = torch.where(seen, r_inf[..., :half], r_veh[..., :half])  # head 0: infrastructure where it sees
-    torch.testing.assert_close(r_both[..., :half], expected0, atol=1e-4, rtol=1e-4)
+    _one_side_per_head(raw, veh, inf, seen)
     # and the gate learns from its zero start: it has a gradient where both sides are seen
     with torch.no_grad():
         gated.side_gate.bias.zero_()
@@ -165,41 +178,20 @@ def test_side_gate_starts_as_the_mean_and_weighs_the_sides_per_head():
 
 
 def test_content_gate_starts_as_the_mean_and_follows_what_each_side_sampled():
-    gen = torch.Generator().manual_seed(5)
-    plain = module()
-    gated = VICCrossAttention(C, 2, LEVELS, 4, 2, content_gate_sides=2).eval()
-    state = plain.state_dict()
-    state |= {k: v for k, v in gated.state_dict().items() if k.startswith("content_gate")}
-    gated.load_state_dict(state)
-    veh = side(VEH, transform(), gen, b=2)
-    inf = side(INF, transform(0.1, 4.0, 1.0), gen, b=2)
-    q = torch.randn(2, 256, C, generator=gen)
-    pos = torch.randn(1, 256, C, generator=gen)
-    torch.testing.assert_close(gated(q, pos, [veh, inf]), plain(q, pos, [veh, inf]), atol=1e-6, rtol=1e-6)
-    torch.testing.assert_close(gated(q, pos, [veh]), plain(q, pos, [veh]), rtol=0, atol=0)
-
-    def raw(vic, sides):
-        out = vic(q, pos, sides) - q
-        return torch.linalg.solve(vic.output_proj.weight, (out - vic.output_proj.bias).transpose(1, 2)).transpose(1, 2)
-
-    r_veh, r_inf = raw(gated, [veh]), raw(gated, [inf])
-    seen = inside_mask(inf.normalise(None)).unsqueeze(-1)
-    # a large per-side bias picks one side per head: head 0 the infrastructure (where it sees), head 1 the vehicle
+    gated, veh, inf, (q, pos), raw, seen, gen = _zero_started_gate(5, "content_gate", content_gate_sides=2)
+    r_veh, r_inf = raw([veh]), raw([inf])
+    # a large per-side bias picks one side per head (layout (side, head))
     with torch.no_grad():
         gated.content_gate_bias.copy_(torch.tensor([[-50.0, 50.0], [50.0, -50.0]]))
-    r_both = raw(gated, [veh, inf])
-    half = C // 2
-    torch.testing.assert_close(r_both[..., half:], r_veh[..., half:], atol=1e-4, rtol=1e-4)
-    torch.testing.assert_close(r_both[..., :half], torch.where(seen, r_inf[..., :half], r_veh[..., :half]),
-                               atol=1e-4, rtol=1e-4)
+    _one_side_per_head(raw, veh, inf, seen)
     # the logits read the samples: a weight on the sample's channels changes the mix where both sides are seen
     with torch.no_grad():
         gated.content_gate_bias.zero_()
         gated.content_gate.weight.normal_(generator=gen)
-    moved = raw(gated, [veh, inf])
-    mean = torch.where(seen, (r_veh + r_inf) / 2, r_veh)
-    assert (moved - mean)[seen.expand_as(mean)].abs().max() > 1e-3
-    torch.testing.assert_close(moved[~seen.expand_as(moved)], r_veh[~seen.expand_as(r_veh)], atol=1e-4, rtol=1e-4)
+    moved = raw([veh, inf])
+    both = seen.expand_as(moved)
+    assert (moved - (r_veh + r_inf) / 2)[both].abs().max() > 1e-3
+    torch.testing.assert_close(moved[~both], r_veh[~both], atol=1e-4, rtol=1e-4)
     with torch.no_grad():
         gated.content_gate.weight.zero_()
     gated.train()

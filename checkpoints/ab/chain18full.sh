@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Session 18: the whole staged recipe again, for LET-VIC with the content gate (model.encoder.content_gate, which won
+# the detection-stage A/B of checkpoints/ab/chain18det.sh) and for LET-V (the gate needs a roadside: LET-V is the
+# same model as before), the same recipe and frames for both, resumably (benchmarks/train_run.sh: a killed stage
+# resumes where it stopped when the script is started again, a finished one is skipped):
+#   stage 1, runs/ab/full18_<m>_det: DET_STEPS single frames (default 10000) on the 52 train sequences, pillar nets
+#     and trunk from the shipped vehicle PointPillars, the `small` learning rate and cosine, val every 2500;
+#   stage 2, runs/ab/full18_<m>_trk: TRK_STEPS 3-frame clips (default 1200) at lr 5e-5 after a 20-step warm-up, the
+#     backbone frozen, tracked objects detect-query positives (as round 12), each model's shipped lifecycle; val
+#     every 600.
+# 10000 + 3 x 1200 = 13600 frames each, not counting the PointPillars backbone (the shipped pair: 17200).
+#   SRC=<frozen copy of src> nohup bash checkpoints/ab/chain18full.sh letvic|letv > runs/ab/full18_<m>.log 2>&1 &
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+. .venv/bin/activate
+export OMP_NUM_THREADS=1
+export PYTHONPATH=${SRC:-src}
+RUNS=runs/ab
+source benchmarks/train_run.sh
+m=$1
+case "$m" in
+  letvic) extra=(--set model.encoder.content_gate=true --set model.tracking.refresh_min_m=2) ;;
+  letv) extra=(--set model.use_infrastructure=false --set model.tracking.max_misses=8
+               --set model.tracking.class_vote_decay=0.95) ;;
+  *) echo "model: letvic or letv" >&2; exit 2 ;;
+esac
+data=/work/data/sim_benchmark_x52
+keys=(--preset small --set model.decoder.fine_bev=true --set model.decoder.heatmap_offset=true
+      --set model.decoder.refinement=cells --set model.loss.intermediate_tracked_positives=true --set seed=18)
+train "full18_${m}_det" "$data" "${keys[@]}" "${extra[@]}" --set clips.length=1 --set max_iters=${DET_STEPS:-10000} \
+  --set val_every=2500 --set keep_val_weights=true --set checkpoint_every=250 \
+  --set init_backbone_from=src/letvic/assets/models/pointpillars_small_vehicle.safetensors
+train "full18_${m}_trk" "$data" "${keys[@]}" "${extra[@]}" --set max_iters=${TRK_STEPS:-1200} --set optim.lr=5e-5 \
+  --set optim.warmup_iters=20 --set freeze_backbone=true --set val_every=600 --set checkpoint_every=100 \
+  --set init_from=$RUNS/full18_${m}_det/final.safetensors
