@@ -79,14 +79,15 @@ def identity_switches(checkpoint: str, data: str, split: str, sequences: int, ma
                     c["matched"] += 1
                     c["by_track" if bool(from_track[j]) else "by_birth"] += 1
                     now, key = int(ids[j]), gt.track_ids[g]
+                    side = side_of.get(key, "")
                     if key in last_id and last_id[key] != now:
                         old = last_id[key]
                         c["switches"] += 1
                         c["old_reported" if old in reported_ids else "old_unreported" if old in alive_ids
                           else "old_dead"] += 1
-                        c["side_changed"] += int(side_of.get(key, "") != last_side.get(key, ""))
+                        c["side_changed"] += int(side != last_side.get(key, ""))
                     last_id[key] = now
-                    last_side[key] = side_of.get(key, "")
+                    last_side[key] = side
     return {name: {col: c[col] for col in COLUMNS} for name, c in sorted(counts.items())}
 
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Session 18: the whole staged recipe again, for LET-VIC with the content gate (model.encoder.content_gate, which won
-# the detection-stage A/B of checkpoints/ab/chain18det.sh) and for LET-V (the gate needs a roadside: LET-V is the
-# same model as before), the same recipe and frames for both, resumably (benchmarks/train_run.sh: a killed stage
+# Session 18: the whole staged recipe again, for LET-VIC with the content gate (model.encoder.content_gate; its
+# detection-stage A/B, checkpoints/ab/chain18det.sh, flipped sign between two seeds, so this was NOT run) and for
+# LET-V (the gate needs a roadside: LET-V is the same model as before), the same recipe and frames for both, resumably (benchmarks/train_run.sh: a killed stage
 # resumes where it stopped when the script is started again, a finished one is skipped):
 #   stage 1, runs/ab/full18_<m>_det: DET_STEPS single frames (default 10000) on the 52 train sequences, pillar nets
 #     and trunk from the shipped vehicle PointPillars, the `small` learning rate and cosine, val every 2500;

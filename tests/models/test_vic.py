@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
 
+from letvic.errors import ConfigError
 from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.attention_vic import (ProjectedSide, VICCrossAttention, height_anchor_points, inside_mask,
                                          project_anchors)
+from letvic.models.config import tiny
+from letvic.models.letvic import LETVIC
 
 BEV = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 1.0)  # 16 x 16 queries
 VEH = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 0.5)
@@ -199,3 +203,12 @@ def test_content_gate_starts_as_the_mean_and_follows_what_each_side_sampled():
     assert gated.content_gate.weight.grad.abs().sum() > 0 and gated.content_gate_bias.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="exclude"):
         VICCrossAttention(C, 2, LEVELS, 4, 2, side_gate_sides=2, content_gate_sides=2)
+
+
+def test_the_model_config_refuses_both_gates_and_builds_the_one_asked_for():
+    base = tiny()
+    with pytest.raises(ConfigError, match="side_gate and encoder.content_gate exclude each other"):
+        replace(base, encoder=replace(base.encoder, side_gate=True, content_gate=True))
+    model = LETVIC(replace(base, encoder=replace(base.encoder, content_gate=True)))
+    attns = [layer.cross_attn for layer in model.encoder.layers]
+    assert attns and all(a.content_gate is not None and a.side_gate is None for a in attns)
