@@ -6,7 +6,8 @@ AMOTA first) and, with ``--write OUT``, a copy of the checkpoint whose metadata 
 
     python benchmarks/tune_lifecycle.py runs/letvic_small_s2/final.safetensors --data /work/data/sim_benchmark \\
         --birth 0.3,0.4 --report 0.2,0.35 --miss 0.3,0.35 --max-misses 5,7 --refresh 0,0.5 --refresh-min 0,3 \\
-        --refresh-score 0,1 --refresh-class 0,1 --velocity-gain 0,0.3 --write OUT.safetensors
+        --refresh-score 0,1 --refresh-class 0,1 --velocity-gain 0,0.3 --duplicate 0.5 --duplicate-min 0,1 \
+        --write OUT.safetensors
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--coasting-report", help="coasting_report_score values (0: off)")
     p.add_argument("--class-vote-decay", help="class_vote_decay values in [0, 1) (0: this frame's class)")
     p.add_argument("--track-classes", help="track_classes values (1: each track under its class only)")
+    p.add_argument("--duplicate", help="duplicate_radius values (fractions of sqrt(l x w); 0: off)")
+    p.add_argument("--duplicate-min", help="duplicate_min_m values (metres; 0: no floor)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--write", type=Path, help="write the checkpoint with the best lifecycle here")
     args = p.parse_args(argv)
@@ -62,7 +65,9 @@ def main(argv: list[str] | None = None) -> int:
                               "velocity_gain": _values(args.velocity_gain),
                               "coasting_report_score": _values(args.coasting_report),
                               "class_vote_decay": _values(args.class_vote_decay),
-                              "track_classes": _values(args.track_classes)}.items()
+                              "track_classes": _values(args.track_classes),
+                              "duplicate_radius": _values(args.duplicate),
+                              "duplicate_min_m": _values(args.duplicate_min)}.items()
             if v is not None}
     try:
         model = load_model(args.checkpoint)

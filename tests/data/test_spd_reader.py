@@ -12,6 +12,7 @@ from letvic.data.classes import ClassMapping
 from letvic.data.latency import LatencyConvention
 from letvic.data.pcd import write_pcd
 from letvic.data.precision import fixed_points
+from letvic.data import spd_reader
 from letvic.data.spd_reader import SPDDataset
 from letvic.data.spd_writer import SPDWriter
 from letvic.data.structures import DatasetSplit
@@ -178,6 +179,27 @@ def test_load_points_false(tmp_path, two_sequences):
     assert light.latency_s == full.latency_s
 
 
+def test_label_and_calibration_files_parsed_once(tmp_path, two_sequences, monkeypatch):
+    ds = SPDDataset(_write(tmp_path, two_sequences))
+    first = ds.get(1)
+    reads, calibs = [], []
+    parse = ds._read_labels
+    monkeypatch.setattr(ds, "_read_labels", lambda *a, **k: reads.append(a[0]) or parse(*a, **k))
+    read_calibration = spd_reader.read_calibration
+    monkeypatch.setattr(spd_reader, "read_calibration",
+                        lambda path, kind: calibs.append(path) or read_calibration(path, kind))
+    again = ds.get(1)
+    assert reads == [] and calibs == []  # every label and calibration file of frame 1 came from the cache
+    np.testing.assert_array_equal(again.gt.boxes.center, first.gt.boxes.center)
+    np.testing.assert_array_equal(again.vehicle.labels.boxes.center, first.vehicle.labels.boxes.center)
+    with pytest.raises(ValueError, match="read-only"):  # shared by every read of the file
+        again.gt.boxes.center[0, 0] = 1.0
+    again.vehicle.T_world_from_ego[0, 3] += 5.0  # a copy: the next read is unchanged
+    np.testing.assert_array_equal(ds.get(1).vehicle.T_world_from_ego, first.vehicle.T_world_from_ego)
+    ds.get(0)
+    assert reads and calibs  # another frame's files are parsed
+
+
 def test_velocity_from_track_ids(tmp_path, scene):
     spec = scene.Spec(object_speed=2.0)
     rec = scene.build(spec)
@@ -272,8 +294,8 @@ def test_vehicle_file_errors_name_the_file(tmp_path, scene):
     with pytest.raises(DataFormatError, match=r"label/lidar/000001.json: malformed JSON"):
         ds[1]
     (root / "vehicle-side/calib/novatel_to_world/000001.json").unlink()
-    with pytest.raises(DataFormatError, match="novatel_to_world/000001.json"):
-        ds.get(1, load_points=False)
+    with pytest.raises(DataFormatError, match="novatel_to_world/000001.json"):  # a new dataset: ds parsed it already
+        SPDDataset(root).get(1, load_points=False)
 
 
 def test_label_field_errors(tmp_path, scene):

@@ -36,3 +36,33 @@ def test_scheduler_drives_optimizer():
         opt.step()
         sched.step()
     assert seen == pytest.approx([0.0, 0.25, 0.5, 0.75])
+
+
+def test_fused_on_cpu_same_update_and_kept_after_loading_an_unfused_state():
+    from letvic.engine.optim import keep_fused
+
+    torch.manual_seed(0)
+    fused_model, plain_model = _M(), _M()
+    plain_model.load_state_dict(fused_model.state_dict())
+    fused = build_optimizer(fused_model.named_parameters(), OptimConfig(lr=1e-2))
+    assert all(g["fused"] for g in fused.param_groups)
+    plain = torch.optim.AdamW([{"params": [plain_model.head.weight, plain_model.head.bias], "lr": 1e-2},
+                               {"params": [plain_model.trunk.weight, plain_model.trunk.bias], "lr": 1e-3}],
+                              weight_decay=OptimConfig().weight_decay)
+    for _ in range(5):
+        x = torch.randn(8, 2)
+        for model, opt in ((fused_model, fused), (plain_model, plain)):
+            opt.zero_grad()
+            model.head(model.trunk(x)).square().sum().backward()
+            opt.step()
+    for a, b in zip(fused_model.parameters(), plain_model.parameters()):
+        assert torch.allclose(a, b, atol=1e-6)
+    # resuming from a checkpoint of an unfused optimizer (as before session 19) stays fused
+    wanted = [g["fused"] for g in fused.param_groups]
+    state = plain.state_dict()
+    state["param_groups"] = [dict(g, name=n) for g, n in zip(state["param_groups"], ("default", "backbone"))]
+    fused.load_state_dict(state)
+    assert not any(g["fused"] for g in fused.param_groups)
+    keep_fused(fused, wanted)
+    assert all(g["fused"] for g in fused.param_groups)
+    fused.step()  # the loaded (float32, CPU) step counters work with the fused kernel

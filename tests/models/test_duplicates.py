@@ -39,3 +39,13 @@ def test_priority_beats_score_and_zero_radius_keeps_all():
 def test_radius_follows_the_object_size():
     peds = _boxes([[0.0, 0.0], [0.5, 0.0]], size=(0.6, 0.6))  # radius 0.3 m: two people 0.5 m apart
     assert suppress_duplicates(peds, torch.zeros(2, dtype=torch.long), torch.tensor([0.9, 0.8]), 0.5).all()
+
+
+def test_metre_floor_of_the_radius():
+    peds = _boxes([[0.0, 0.0], [0.5, 0.0], [1.5, 0.0]], size=(0.6, 0.6))  # 0.5 x sqrt(l x w) = 0.3 m
+    labels, scores = torch.zeros(3, dtype=torch.long), torch.tensor([0.9, 0.8, 0.7])
+    assert suppress_duplicates(peds, labels, scores, 0.5, min_radius_m=0.0).all()
+    assert suppress_duplicates(peds, labels, scores, 0.5, min_radius_m=1.0).tolist() == [True, False, True]
+    cars = _boxes([[0.0, 0.0], [1.0, 0.0]])  # 1.46 m, above the floor: the floor changes nothing
+    assert suppress_duplicates(cars, labels[:2], scores[:2], 0.5, min_radius_m=0.5).tolist() == [True, False]
+    assert suppress_duplicates(peds, labels, scores, 0.0, min_radius_m=1.0).all()  # radius 0: off

@@ -65,6 +65,17 @@ def test_duplicate_births_and_tracks_suppressed_when_enabled():
     assert a.ids.tolist() == [7, -1, 8, -1] and a.next_id == 10
 
 
+def test_duplicate_floor_in_metres():
+    boxes = torch.zeros(2, 9)
+    boxes[:, 3], boxes[:, 4] = 0.6, 0.6  # pedestrians: 0.5 x sqrt(l w) = 0.3 m
+    boxes[:, 0] = torch.tensor([0.0, 0.8])  # a birth 0.8 m from a live track
+    c = _cands([0.5, 0.9], [True, False], [7, -1], [0, 0])
+    c.boxes = boxes
+    assert Lifecycle(TrackingConfig(duplicate_radius=0.5)).assign(c).keep.tolist() == [True, True]
+    a = Lifecycle(TrackingConfig(duplicate_radius=0.5, duplicate_min_m=1.0)).assign(c)
+    assert a.keep.tolist() == [True, False] and a.next_id == 10
+
+
 def _car_boxes(xs, ys=None):
     boxes = torch.zeros(len(xs), 9)
     boxes[:, 3], boxes[:, 4] = 4.5, 1.9  # sqrt(l w) = 2.92 m

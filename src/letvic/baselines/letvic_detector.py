@@ -78,4 +78,4 @@ class LETVICDetector(nn.Module):
         self.state = out.state
         cfg = self.model.cfg
         return out.detections(cfg.classes, self.min_score, self.max_boxes, cfg.tracking.duplicate_radius,
-                              cfg.tracking.detection_classes)
+                              cfg.tracking.detection_classes, cfg.tracking.duplicate_min_m)

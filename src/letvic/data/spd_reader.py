@@ -63,7 +63,10 @@ _VEHICLE_REQUIRED = ("pointcloud_path", "calib_lidar_to_novatel_path", "calib_no
 _INFRA_REQUIRED = ("pointcloud_path", "calib_virtuallidar_to_world_path", "label_lidar_std_path",
                    "pointcloud_timestamp", "frame_id", "sequence_id")
 _COOP_REQUIRED = ("vehicle_frame", "infrastructure_frame", "vehicle_sequence")
-_LABEL_CACHE_SIZE = 64
+#: parsed label files an SPDDataset keeps (least recently used out): every label file of a split of up to about
+#: 2700 frames (vehicle, infrastructure and cooperative labels), a few KB each. Training reads each frame's
+#: labels once per clip it falls in, and parsing them was a third of a clip's loading time.
+_LABEL_CACHE_SIZE = 8192
 
 #: a paired infrastructure sweep this much later than its vehicle sweep (s) is counted as reversed time
 NEGATIVE_LATENCY_WARN_S: float = 0.1
@@ -217,6 +220,13 @@ def _frame_id(value: Any) -> str | None:
     return None if text in ("", "-1", "None", "null") else text
 
 
+def _make_read_only(labels: ObjectLabels) -> None:
+    """Mark every array of ``labels`` (its boxes' included) read-only, in place."""
+    for value in (*vars(labels).values(), *vars(labels.boxes).values()):
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+
+
 class SPDDataset(SequenceAccess):
     """A V2X-Seq-SPD root (or a split of it) as an indexable sequence of cooperative frames.
 
@@ -260,7 +270,8 @@ class SPDDataset(SequenceAccess):
         self._seen: set[tuple[str, str]] = set()
         self._warned: set[str] = set()
         self._poses: dict[str, np.ndarray] = {}
-        self._gt_cache: OrderedDict[str, ObjectLabels] = OrderedDict()
+        self._label_cache: OrderedDict[tuple[str, bool], ObjectLabels] = OrderedDict()
+        self._calib_cache: dict[tuple[str, CalibKind], np.ndarray] = {}
 
         self._vehicle = self._read_side(AgentRole.VEHICLE)
         self._infra = self._read_side(AgentRole.INFRASTRUCTURE)
@@ -564,21 +575,36 @@ class SPDDataset(SequenceAccess):
         T = self._poses.get(vehicle_frame)
         if T is None:
             rec = self._vehicle[vehicle_frame]
-            T = (read_calibration(rec.calib[CalibKind.NOVATEL_TO_WORLD], CalibKind.NOVATEL_TO_WORLD)
-                 @ read_calibration(rec.calib[CalibKind.LIDAR_TO_NOVATEL], CalibKind.LIDAR_TO_NOVATEL))
+            T = (self._calibration(rec.calib[CalibKind.NOVATEL_TO_WORLD], CalibKind.NOVATEL_TO_WORLD)
+                 @ self._calibration(rec.calib[CalibKind.LIDAR_TO_NOVATEL], CalibKind.LIDAR_TO_NOVATEL))
             self._poses[vehicle_frame] = T
         return T
 
-    def _cooperative_labels(self, entry: CooperativeEntry) -> ObjectLabels:
-        labels = self._gt_cache.get(entry.vehicle_frame)
+    def _calibration(self, path: Path, kind: CalibKind) -> np.ndarray:
+        """:func:`read_calibration`, parsed once per file (a copy each call: callers may change it)."""
+        key = (str(path), kind)
+        T = self._calib_cache.get(key)
+        if T is None:
+            T = self._calib_cache[key] = read_calibration(path, kind)
+        return T.copy()
+
+    def _labels(self, path: Path, frame: str, cooperative: bool) -> ObjectLabels:
+        """:meth:`_read_labels`, kept for the next read of the file (LRU of ``_LABEL_CACHE_SIZE`` files).
+        Every array of the labels returned is read-only: they are shared by all reads of the file."""
+        key = (str(path), cooperative)
+        labels = self._label_cache.get(key)
         if labels is None:
-            labels = self._read_labels(entry.label, "vehicle_lidar", cooperative=True)
-            self._gt_cache[entry.vehicle_frame] = labels
-            if len(self._gt_cache) > _LABEL_CACHE_SIZE:
-                self._gt_cache.popitem(last=False)
+            labels = self._read_labels(path, frame, cooperative)
+            _make_read_only(labels)
+            self._label_cache[key] = labels
+            if len(self._label_cache) > _LABEL_CACHE_SIZE:
+                self._label_cache.popitem(last=False)
         else:
-            self._gt_cache.move_to_end(entry.vehicle_frame)
+            self._label_cache.move_to_end(key)
         return labels
+
+    def _cooperative_labels(self, entry: CooperativeEntry) -> ObjectLabels:
+        return self._labels(entry.label, "vehicle_lidar", cooperative=True)
 
     def _agent_frame(self, rec: AgentRecord, load_points: bool) -> AgentFrame:
         if load_points:
@@ -592,14 +618,14 @@ class SPDDataset(SequenceAccess):
                 raise DataFormatError(rec.pointcloud, "point-cloud file does not exist")
             points = np.zeros((0, 4), np.float32)
         if rec.role is AgentRole.VEHICLE:
-            T_world_from_ego = read_calibration(rec.calib[CalibKind.NOVATEL_TO_WORLD], CalibKind.NOVATEL_TO_WORLD)
-            T_ego_from_lidar = read_calibration(rec.calib[CalibKind.LIDAR_TO_NOVATEL], CalibKind.LIDAR_TO_NOVATEL)
+            T_world_from_ego = self._calibration(rec.calib[CalibKind.NOVATEL_TO_WORLD], CalibKind.NOVATEL_TO_WORLD)
+            T_ego_from_lidar = self._calibration(rec.calib[CalibKind.LIDAR_TO_NOVATEL], CalibKind.LIDAR_TO_NOVATEL)
             self._poses[rec.frame_id] = T_world_from_ego @ T_ego_from_lidar
         else:
-            T_world_from_ego = read_calibration(rec.calib[CalibKind.VIRTUALLIDAR_TO_WORLD],
-                                                CalibKind.VIRTUALLIDAR_TO_WORLD)
+            T_world_from_ego = self._calibration(rec.calib[CalibKind.VIRTUALLIDAR_TO_WORLD],
+                                                 CalibKind.VIRTUALLIDAR_TO_WORLD)
             T_ego_from_lidar = np.eye(4)
-        labels = self._read_labels(rec.label, rec.role.lidar_frame, cooperative=False)
+        labels = self._labels(rec.label, rec.role.lidar_frame, cooperative=False)
         return AgentFrame(rec.role, rec.frame_id, rec.sequence_id, rec.timestamp, points, T_world_from_ego,
                           T_ego_from_lidar, labels, rec.intersection_loc)
 

@@ -103,7 +103,7 @@ def frame_predictions(model: LETVIC, out, frame_id: str, T_world_from_veh: np.nd
     if capped:
         tracks = tracks.select(np.argsort(-tracks.scores, kind="stable")[:max_tracks])
     detections = out.detections(classes, min_detection_score, max_detections, tracking_cfg.duplicate_radius,
-                                tracking_cfg.detection_classes)
+                                tracking_cfg.detection_classes, tracking_cfg.duplicate_min_m)
     return (FramePredictions.from_tracked(frame_id, tracks, T_world_from_veh),
             FramePredictions.from_detections(frame_id, detections, T_world_from_veh), capped)
 

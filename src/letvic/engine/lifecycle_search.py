@@ -26,7 +26,7 @@ from letvic.overrides import to_dict
 #: the lifecycle fields a search may vary
 SEARCHABLE = ("birth_score", "report_score", "miss_score", "max_misses", "refresh_radius", "refresh_min_m",
               "refresh_score", "refresh_class", "refresh_min_score", "refresh_from_motion", "velocity_gain",
-              "coasting_report_score", "class_vote_decay", "track_classes")
+              "coasting_report_score", "class_vote_decay", "track_classes", "duplicate_radius", "duplicate_min_m")
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_fro
 from letvic.engine.clips import ClipConfig, ClipDataset, ReportingClips, first_item, raise_failure
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
-from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler
+from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler, keep_fused
 from letvic.engine.run_log import RunLog
 from letvic.errors import ConfigError, DataFormatError, LetvicError
 from letvic.models.config import ModelConfig, preset
@@ -564,7 +564,9 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
                                   "together); start again, or from last.safetensors with --set init_from=...",
                                   field="step")
         model.load_state_dict(tensors)
+        fused = [g.get("fused") for g in optimizer.param_groups]
         optimizer.load_state_dict(st["optimizer"])
+        keep_fused(optimizer, fused)
         scheduler.load_state_dict(st["scheduler"])
         _set_rng_state(st["rng"])
         step, epoch, pos, losses = st["step"], st["epoch"], st["position"], list(st["losses"])

@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from letvic.geometry.bev_grid import BEVGrid
 from letvic.ops.deform_attn import ms_deform_attn
+from letvic.ops.dropout import Dropout
 
 QUEUE = 2  # [previous BEV, current queries]
 
@@ -79,7 +80,7 @@ class TemporalSelfAttention(nn.Module):
         self.attention_weights = nn.Linear(2 * embed_dims, num_heads * QUEUE * num_points)
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         nn.init.zeros_(self.sampling_offsets.weight)
         _init_direction_bias(self.sampling_offsets.bias, num_heads, QUEUE, num_points)
         nn.init.zeros_(self.attention_weights.weight)

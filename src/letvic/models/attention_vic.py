@@ -28,6 +28,7 @@ from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.attention_tsa import _init_direction_bias
 from letvic.models.cec import CalibrationCompensation, sample_level
 from letvic.ops.deform_attn import ms_deform_attn
+from letvic.ops.dropout import Dropout
 
 
 @dataclass
@@ -125,7 +126,7 @@ class VICCrossAttention(nn.Module):
         self.attention_weights = nn.Linear(embed_dims, num_heads * num_levels * num_points)
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         if side_gate_sides and content_gate_sides:
             raise ValueError("a side gate and a content gate exclude each other")
         self.side_gate = nn.Linear(embed_dims, side_gate_sides * num_heads) if side_gate_sides else None

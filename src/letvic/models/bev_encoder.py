@@ -25,6 +25,7 @@ from letvic.models.attention_vic import (ProjectedSide, SideFeatures, VICCrossAt
                                          project_anchors)
 from letvic.models.cec import CalibrationCompensation
 from letvic.models.config import BEVEncoderConfig
+from letvic.ops.dropout import Dropout
 
 __all__ = ["BEVEncoder", "BEVEncoderLayer", "SideFeatures"]
 
@@ -41,8 +42,8 @@ class BEVEncoderLayer(nn.Module):
                                             cfg.dropout, cfg.query_chunk, side_gate_sides=2 if cfg.side_gate else 0,
                                             content_gate_sides=2 if cfg.content_gate else 0)
         self.norm2 = nn.LayerNorm(c)
-        self.ffn = nn.Sequential(nn.Linear(c, cfg.ffn_dims), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
-                                 nn.Linear(cfg.ffn_dims, c), nn.Dropout(cfg.dropout))
+        self.ffn = nn.Sequential(nn.Linear(c, cfg.ffn_dims), nn.ReLU(inplace=True), Dropout(cfg.dropout),
+                                 nn.Linear(cfg.ffn_dims, c), Dropout(cfg.dropout))
         self.norm3 = nn.LayerNorm(c)
 
     def forward(self, query: Tensor, query_pos: Tensor, bev_shape: tuple[int, int], ref_2d: Tensor,

@@ -204,7 +204,8 @@ class TrackingConfig:
     """Track-query lifecycle at inference and query interaction in training (released values).
 
     ``duplicate_radius``: centre-distance de-duplication of live tracks and births at inference, as a
-    fraction of the box's sqrt(l x w) (0: off, as released; :mod:`letvic.models.duplicates`).
+    fraction of the box's sqrt(l x w) (0: off, as released; :mod:`letvic.models.duplicates`), but at least
+    ``duplicate_min_m`` metres (0: no floor, as before); the detection results file uses the same rule.
 
     ``refresh_radius``: at inference a live track takes the box (and next reference) of the nearest
     detect query of its class that scores >= ``miss_score`` within this fraction of the track box's
@@ -258,6 +259,7 @@ class TrackingConfig:
     train_drop_prob: float = 0.1
     train_fp_ratio: float = 0.3
     duplicate_radius: float = 0.0
+    duplicate_min_m: float = 0.0
     refresh_radius: float = 0.0
     refresh_min_m: float = 0.0
     refresh_score: bool = False

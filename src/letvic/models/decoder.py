@@ -21,6 +21,7 @@ from letvic.models.box_coder import CENTER_SLOTS
 from letvic.models.config import CenterRefinement, DecoderConfig
 from letvic.models.heads import DetectionHeads
 from letvic.ops.deform_attn import ms_deform_attn
+from letvic.ops.dropout import Dropout
 
 
 def inverse_sigmoid(x: Tensor, eps: float = 1e-5) -> Tensor:
@@ -59,7 +60,7 @@ class DeformableCrossAttention(nn.Module):
         self.attention_weights = nn.Linear(embed_dims, num_heads * num_points)
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
         self._reset_parameters()
 
     def _reset_parameters(self) -> None:
@@ -109,10 +110,10 @@ class DecoderLayer(nn.Module):
         super().__init__()
         self.self_attn = nn.MultiheadAttention(embed_dims, num_heads, dropout=dropout, batch_first=True)
         self.cross_attn = DeformableCrossAttention(embed_dims, num_heads, num_points, dropout)
-        self.ffn = nn.Sequential(nn.Linear(embed_dims, ffn_dims), nn.ReLU(inplace=True), nn.Dropout(dropout),
-                                 nn.Linear(ffn_dims, embed_dims), nn.Dropout(dropout))
+        self.ffn = nn.Sequential(nn.Linear(embed_dims, ffn_dims), nn.ReLU(inplace=True), Dropout(dropout),
+                                 nn.Linear(ffn_dims, embed_dims), Dropout(dropout))
         self.norms = nn.ModuleList(nn.LayerNorm(embed_dims) for _ in range(3))
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, x: Tensor, pos: Tensor, reference: Tensor, bev: Tensor, bev_shape: tuple[int, int]) -> Tensor:
         """x, pos (B, N, C); reference (B, N, 3) normalised; bev (B, H * W, C) -> (B, N, C)."""

@@ -18,7 +18,7 @@ from torch import Tensor
 
 
 def suppress_duplicates(boxes: Tensor, labels: Tensor, scores: Tensor, radius_factor: float,
-                        priority: Tensor | None = None) -> Tensor:
+                        priority: Tensor | None = None, min_radius_m: float = 0.0) -> Tensor:
     """(N,) bool: the boxes kept.
 
     Args:
@@ -27,6 +27,8 @@ def suppress_duplicates(boxes: Tensor, labels: Tensor, scores: Tensor, radius_fa
         scores: (N,) scores; higher first within a priority level.
         radius_factor: duplicate radius as a fraction of ``sqrt(l x w)`` of the kept box (<= 0: keep all).
         priority: (N,) bool, boxes that are considered before all others (e.g. live tracks), or None.
+        min_radius_m: the radius is at least this (metres; with ``radius_factor`` > 0): a pedestrian's
+            0.5 x sqrt(l x w) is 0.3 m, closer than its duplicates usually lie.
     """
     n = boxes.shape[0]
     keep = torch.ones(n, dtype=torch.bool, device=boxes.device)
@@ -39,7 +41,8 @@ def suppress_duplicates(boxes: Tensor, labels: Tensor, scores: Tensor, radius_fa
     lab = labels[order]
     d = torch.cdist(xy, xy)  # (N, N) in sorted order
     same = lab[:, None] == lab[None, :]
-    close = same & (d < radius_factor * size[:, None])  # row i suppresses column j when close to i
+    radius = (radius_factor * size).clamp_min(min_radius_m)
+    close = same & (d < radius[:, None])  # row i suppresses column j when close to i
     close = close.cpu()
     alive = torch.ones(n, dtype=torch.bool)
     for i in range(n):

@@ -105,9 +105,11 @@ class StepOutput:
         )
 
     def detections(self, classes: tuple[str, ...], min_score: float = 0.0, max_boxes: int | None = None,
-                   duplicate_radius: float = 0.0, classes_per_query: int = 1) -> Detections:
+                   duplicate_radius: float = 0.0, classes_per_query: int = 1,
+                   duplicate_min_m: float = 0.0) -> Detections:
         """Every query's last-layer box as a detection (best ``max_boxes`` scoring >= ``min_score``), with
-        centre-distance duplicates removed when ``duplicate_radius`` > 0 (:mod:`letvic.models.duplicates`).
+        centre-distance duplicates removed when ``duplicate_radius`` > 0 (:mod:`letvic.models.duplicates`; the
+        radius at least ``duplicate_min_m`` metres).
 
         With ``classes_per_query`` c > 1 each box is also a candidate under its c - 1 next most probable
         classes, scored by their probabilities (``class_probs``), beside its own (reported) class and score;
@@ -119,7 +121,7 @@ class StepOutput:
         order = order[scores[order] >= min_score]
         if duplicate_radius > 0:
             order = order[suppress_duplicates(self.boxes[source[order]], labels[order], scores[order],
-                                              duplicate_radius)]
+                                              duplicate_radius, min_radius_m=duplicate_min_m)]
         order = order[:max_boxes]
         return Detections(tensor_to_boxes(self.boxes[source[order]].float(), "vehicle_lidar"),
                           _class_names(labels[order], classes), scores[order].cpu().numpy())

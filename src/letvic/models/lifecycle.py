@@ -99,7 +99,8 @@ class Lifecycle:
         if cfg.duplicate_radius > 0:
             cand = (alive_track | born).nonzero().flatten()
             unique = suppress_duplicates(boxes[cand], labels[cand], scores[cand],
-                                         cfg.duplicate_radius, priority=is_track[cand])
+                                         cfg.duplicate_radius, priority=is_track[cand],
+                                         min_radius_m=cfg.duplicate_min_m)
             dropped = cand[~unique]
             born[dropped] = False
             alive_track[dropped] = False

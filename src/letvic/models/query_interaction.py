@@ -28,14 +28,15 @@ from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.config import DecoderConfig, TrackingConfig
 from letvic.models.decoder import metric_to_normalized, normalized_to_metric
 from letvic.models.track_state import IdentityAssignment, QueryCandidates, TrackState
+from letvic.ops.dropout import Dropout
 
 #: references are kept this far inside (0, 1) so inverse_sigmoid stays finite
 _REF_EPS = 1e-4
 
 
 def _ffn(c: int, hidden: int, dropout: float) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(c, hidden), nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(hidden, c),
-                         nn.Dropout(dropout))
+    return nn.Sequential(nn.Linear(c, hidden), nn.ReLU(inplace=True), Dropout(dropout), nn.Linear(hidden, c),
+                         Dropout(dropout))
 
 
 def bev_iou(a: Tensor, b: Tensor) -> Tensor:
@@ -98,7 +99,7 @@ class MemoryBank(nn.Module):
         self.temporal_attn = nn.MultiheadAttention(embed_dims, num_heads, dropout=dropout, batch_first=True)
         self.temporal_ffn = _ffn(embed_dims, embed_dims, dropout)
         self.norms = nn.ModuleList(nn.LayerNorm(embed_dims) for _ in range(2))
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, content: Tensor, memory: Tensor, empty: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """
@@ -133,7 +134,7 @@ class QueryInteraction(nn.Module):
         self.content_ffn = _ffn(c, c, drop)
         self.norm_attn, self.norm_ffn = nn.LayerNorm(c), nn.LayerNorm(c)
         self.norm_pos, self.norm_content = nn.LayerNorm(c), nn.LayerNorm(c)
-        self.dropout = nn.Dropout(drop)
+        self.dropout = Dropout(drop)
         self.memory_bank = (MemoryBank(c, decoder.num_heads, decoder.memory_bank_len, drop)
                             if decoder.memory_bank else None)
 
