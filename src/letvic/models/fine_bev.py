@@ -69,9 +69,12 @@ class FineBEV(nn.Module):
         ignored unless built with ``infrastructure``."""
         b, _, c = bev.shape
         h, w = bev_shape
-        grid = bev.transpose(1, 2).reshape(b, c, h, w)
+        grid = bev.transpose(1, 2).reshape(b, c, h, w)  # a channels-last view of the BEV
         up = F.interpolate(grid, size=tuple(level.shape[-2:]), mode="bilinear", align_corners=False)
-        fine = (up + self.proj(level.to(up.dtype))).flatten(2).transpose(1, 2)
+        # the 1 x 1 projection as a linear map over channels-last rows: the same weights and sum, without the
+        # layout copies (forward and backward) of a batch-1 convolution on a channels-last map
+        lateral = F.linear(level.to(up.dtype).permute(0, 2, 3, 1), self.proj.weight.flatten(1), self.proj.bias)
+        fine = up.permute(0, 2, 3, 1).reshape(b, -1, c) + lateral.reshape(b, -1, c)  # (B, h * w, C)
         if self.infrastructure is None or other is None:
             return fine
         return fine + self._infrastructure_term(other, tuple(level.shape[-2:]), fine.dtype)

@@ -244,7 +244,8 @@ class LETVIC(nn.Module):
             inf_canvas = self.infrastructure_pillars([inputs.infrastructure_points])
             if veh_canvas.shape == inf_canvas.shape:
                 levels = self.trunk(torch.cat([veh_canvas, inf_canvas]))
-                veh_levels, inf_levels = [lv[:1] for lv in levels], [lv[1:] for lv in levels]
+                # split, not two slices: their backward adds two zero-filled copies of every level
+                veh_levels, inf_levels = (list(side) for side in zip(*(lv.split(1) for lv in levels)))
             else:
                 veh_levels, inf_levels = self.trunk(veh_canvas), self.trunk(inf_canvas)
             if self.message is not None:

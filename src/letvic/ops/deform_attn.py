@@ -66,12 +66,13 @@ def _check_shapes(value: Tensor, spatial_shapes: Tensor, sampling_locations: Ten
 
 
 def _level_maps(value: Tensor, spatial_shapes: Tensor) -> list[Tensor]:
-    """(B, S, M, D) -> per level (B * M, D, H_l, W_l)."""
+    """(B, S, M, D) -> per level (B * M, D, H_l, W_l); for B = 1 a strided view of ``value`` (no copy:
+    ``grid_sample`` reads it as fast as a contiguous map, docs/training.md "Throughput", session 19)."""
     b, _, m, d = value.shape
     sizes = [int(h) * int(w) for h, w in spatial_shapes.tolist()]
     maps = []
     for v, (h, w) in zip(value.split(sizes, dim=1), spatial_shapes.tolist()):
-        maps.append(v.permute(0, 2, 3, 1).reshape(b * m, d, int(h), int(w)).contiguous())
+        maps.append(v.permute(0, 2, 3, 1).reshape(b * m, d, int(h), int(w)))
     return maps
 
 
@@ -123,12 +124,39 @@ def _chunk_forward(level_maps: tuple[Tensor, ...], locations: Tensor, weights: T
     grid = (2.0 * locations.to(dtype) - 1.0).permute(3, 0, 2, 4, 1, 5).reshape(n_levels, b * m, p, q, 2)
     wts = weights.to(dtype).permute(3, 0, 2, 4, 1).reshape(n_levels, b * m, 1, p, q)
     out = None
-    for lvl, level_map in enumerate(level_maps):
-        s = _sample(level_map, grid[lvl])  # (B*M, D, P, q)
-        contrib = (s * wts[lvl]).sum(2)  # (B*M, D, q)
+    # unbind, not indexing: one stack of the levels' gradients in backward instead of a zero-filled full
+    # tensor per level
+    for level_map, level_grid, level_wts in zip(level_maps, grid.unbind(0), wts.unbind(0)):
+        s = _sample(level_map, level_grid)  # (B*M, D, P, q)
+        contrib = _WeightedSum.apply(s, level_wts)  # (B*M, D, q)
         out = contrib if out is None else out + contrib
     assert out is not None
     return out
+
+
+class _WeightedSum(torch.autograd.Function):
+    """(s (N, D, P, q), w (N, 1, P, q)) -> (s x w).sum(2), (N, D, q), with both gradients contiguous.
+
+    Autograd's own multiply backward lays the samples' gradient out as the broadcast operands' strides
+    suggest (points innermost here), and ``grid_sample``'s backward then copies it to contiguous first, at
+    every level; writing the gradient into a contiguous buffer avoids both the strided multiply and the copy
+    (docs/training.md "Throughput", session 19)."""
+
+    @staticmethod
+    def forward(ctx, s: Tensor, w: Tensor) -> Tensor:  # type: ignore[override]
+        ctx.save_for_backward(s, w)
+        return (s * w).sum(2)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, Tensor | None]:  # type: ignore[override]
+        s, w = ctx.saved_tensors
+        g = grad.contiguous().unsqueeze(2)  # (N, D, 1, q)
+        grad_s = grad_w = None
+        if ctx.needs_input_grad[0]:
+            grad_s = torch.mul(g, w, out=torch.empty(s.shape, dtype=s.dtype, device=s.device))
+        if ctx.needs_input_grad[1]:
+            grad_w = (g * s).sum(1, keepdim=True)
+        return grad_s, grad_w
 
 
 def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, sampling_locations: Tensor,
@@ -197,7 +225,26 @@ def ms_deform_attn_grid(value: Tensor, spatial_shapes: Tensor, sampling_location
         else:
             parts.append(_chunk_forward(level_maps, loc, w))
     out = parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)  # (B*M, D, Q)
-    return out.view(b, m, d, q).permute(0, 3, 1, 2).reshape(b, q, m * d)
+    return _QueryMajor.apply(out, b)
+
+
+class _QueryMajor(torch.autograd.Function):
+    """(B * M, D, Q) -> (B, Q, M * D), whose gradient comes back as a contiguous (B * M, D, Q).
+
+    Autograd's own backward of the permute hands the level weighting a permuted gradient; its multiply then
+    lays the samples' gradient out query-major, and ``grid_sample``'s backward copies it to contiguous first, at
+    every level. One (B * M, D, Q) copy here is cheaper (docs/training.md "Throughput", session 19)."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, b: int) -> Tensor:  # type: ignore[override]
+        n, d, q = x.shape
+        ctx.dims = (b, n // b, d, q)
+        return x.view(b, n // b, d, q).permute(0, 3, 1, 2).reshape(b, q, n * d // b)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None]:  # type: ignore[override]
+        b, m, d, q = ctx.dims
+        return grad.reshape(b, q, m, d).permute(0, 2, 3, 1).reshape(b * m, d, q).contiguous(), None
 
 
 def _padded_table(value: Tensor, spatial_shapes: Tensor) -> tuple[Tensor, list[int], list[int]]:
