@@ -124,6 +124,22 @@ def test_gradients_agree_between_implementations():
             torch.testing.assert_close(a, b)
 
 
+@pytest.mark.parametrize("b", [1, 2])  # batch 1: the level maps are strided views of the values
+@pytest.mark.parametrize("needs", ["value", "locations", "weights"])
+def test_grid_path_gradients_with_some_inputs_fixed(b, needs):
+    """As freeze_features trains: only some inputs need a gradient; each one that does gets the reference's."""
+    gen = torch.Generator().manual_seed(5)
+    inputs = list(make_inputs(gen, b=b, q=7, m=2, d=3, p=2))
+    slot = {"value": 0, "locations": 2, "weights": 3}[needs]
+    grads = []
+    for fn in (ms_deform_attn_reference, ms_deform_attn_grid):
+        args = [t.clone() for t in inputs]
+        args[slot].requires_grad_(True)
+        fn(*args).square().sum().backward()
+        grads.append(args[slot].grad)
+    torch.testing.assert_close(grads[1], grads[0])
+
+
 def test_bad_shapes_raise():
     gen = torch.Generator().manual_seed(4)
     value, shapes, loc, weights = make_inputs(gen)
