@@ -66,3 +66,21 @@ def test_fused_on_cpu_same_update_and_kept_after_loading_an_unfused_state():
     keep_fused(fused, wanted)
     assert all(g["fused"] for g in fused.param_groups)
     fused.step()  # the loaded (float32, CPU) step counters work with the fused kernel
+
+
+def test_gate_group_only_with_a_multiplier():
+    model = _M()
+    model.cross_attn = torch.nn.Module()
+    model.cross_attn.content_gate = torch.nn.Linear(2, 2)
+    model.cross_attn.content_gate_bias = torch.nn.Parameter(torch.zeros(2, 2))
+    plain = build_optimizer(model.named_parameters(), OptimConfig(lr=1e-3))
+    assert [g["name"] for g in plain.param_groups] == ["default", "backbone"]  # as before: resumable
+    opt = build_optimizer(model.named_parameters(), OptimConfig(lr=1e-3, gate_lr_mult=50))
+    groups = {g["name"]: g for g in opt.param_groups}
+    assert groups["gates"]["lr"] == pytest.approx(5e-2)
+    assert {id(p) for p in groups["gates"]["params"]} == {
+        id(model.cross_attn.content_gate.weight), id(model.cross_attn.content_gate.bias),
+        id(model.cross_attn.content_gate_bias)}
+    assert len(groups["default"]["params"]) == 2  # the head's weight and bias
+    with pytest.raises(Exception, match="gate_lr_mult"):
+        OptimConfig(gate_lr_mult=-1)

@@ -13,12 +13,18 @@ from dataclasses import dataclass
 
 import torch
 
+#: parameter-name parts of the encoder's fusion gates (``OptimConfig.gate_lr_mult``)
+GATE_KEYS = (".side_gate.", ".content_gate.", ".content_gate_bias")
+
 
 @dataclass(frozen=True)
 class OptimConfig:
     """Attributes:
     lr: peak learning rate. weight_decay: AdamW decoupled decay.
     backbone_lr_mult: factor for parameters whose name starts with one of ``backbone_prefixes``.
+    gate_lr_mult: factor for the encoder's side-gate / content-gate parameters (names containing one of
+        ``GATE_KEYS``; 1: they stay in the default group). Zero-initialised gate logits move by about lr per
+        step, so a 600-step fine-tune at 5e-5 leaves them within 0.01 of zero - the mean of the sides.
     grad_clip: max global gradient norm (0 disables). warmup_iters: linear warm-up length.
     warmup_ratio: lr factor at iteration 0. min_lr_ratio: final lr factor of the cosine.
     """
@@ -27,6 +33,7 @@ class OptimConfig:
     weight_decay: float = 0.01
     backbone_lr_mult: float = 0.1
     backbone_prefixes: tuple[str, ...] = ("vehicle_pillars.", "infrastructure_pillars.", "trunk.")
+    gate_lr_mult: float = 1.0
     grad_clip: float = 35.0
     warmup_iters: int = 500
     warmup_ratio: float = 1.0 / 3.0
@@ -35,7 +42,8 @@ class OptimConfig:
     def __post_init__(self) -> None:
         from letvic.errors import ConfigError
 
-        for name in ("lr", "weight_decay", "backbone_lr_mult", "grad_clip", "warmup_ratio", "min_lr_ratio"):
+        for name in ("lr", "weight_decay", "backbone_lr_mult", "gate_lr_mult", "grad_clip", "warmup_ratio",
+                     "min_lr_ratio"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"optim.{name}: expected a finite number >= 0, got {value!r}")
@@ -44,19 +52,27 @@ class OptimConfig:
 
 
 def build_optimizer(named_params: Iterable[tuple[str, torch.nn.Parameter]], cfg: OptimConfig) -> torch.optim.AdamW:
-    """AdamW with two parameter groups: backbone (lr x backbone_lr_mult) and the rest.
+    """AdamW with parameter groups: the backbone (lr x backbone_lr_mult), with ``gate_lr_mult`` != 1 the fusion
+    gates (lr x gate_lr_mult), and the rest.
 
     With every parameter on CPU or CUDA, PyTorch's fused AdamW (one kernel over all tensors; the same update to
     float rounding): the `small` tracking stage's step takes 1.6 ms instead of 11 on one CPU thread."""
-    backbone, rest = [], []
+    backbone, gates, rest = [], [], []
     for name, p in named_params:
         if not p.requires_grad:
             continue
-        (backbone if name.startswith(cfg.backbone_prefixes) else rest).append(p)
+        if name.startswith(cfg.backbone_prefixes):
+            backbone.append(p)
+        elif cfg.gate_lr_mult != 1.0 and any(key in name for key in GATE_KEYS):
+            gates.append(p)
+        else:
+            rest.append(p)
     groups = [{"params": rest, "lr": cfg.lr, "name": "default"}]
     if backbone:
         groups.append({"params": backbone, "lr": cfg.lr * cfg.backbone_lr_mult, "name": "backbone"})
-    params = rest + backbone
+    if gates:
+        groups.append({"params": gates, "lr": cfg.lr * cfg.gate_lr_mult, "name": "gates"})
+    params = rest + backbone + gates
     fused = bool(params) and all(p.device.type in ("cpu", "cuda") and p.is_floating_point() for p in params)
     return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=fused or None)
 
