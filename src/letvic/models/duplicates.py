@@ -27,8 +27,8 @@ def suppress_duplicates(boxes: Tensor, labels: Tensor, scores: Tensor, radius_fa
         scores: (N,) scores; higher first within a priority level.
         radius_factor: duplicate radius as a fraction of ``sqrt(l x w)`` of the kept box (<= 0: keep all).
         priority: (N,) bool, boxes that are considered before all others (e.g. live tracks), or None.
-        min_radius_m: the radius is at least this (metres; with ``radius_factor`` > 0): a pedestrian's
-            0.5 x sqrt(l x w) is 0.3 m, closer than its duplicates usually lie.
+        min_radius_m: the radius is at least this (metres; with ``radius_factor`` > 0). A pedestrian's radius is
+            0.3 m at a factor of 0.5.
     """
     n = boxes.shape[0]
     keep = torch.ones(n, dtype=torch.bool, device=boxes.device)

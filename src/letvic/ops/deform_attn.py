@@ -231,9 +231,8 @@ def ms_deform_attn_grid(value: Tensor, spatial_shapes: Tensor, sampling_location
 class _QueryMajor(torch.autograd.Function):
     """(B * M, D, Q) -> (B, Q, M * D), whose gradient comes back as a contiguous (B * M, D, Q).
 
-    Autograd's own backward of the permute hands the level weighting a permuted gradient; its multiply then
-    lays the samples' gradient out query-major, and ``grid_sample``'s backward copies it to contiguous first, at
-    every level. One (B * M, D, Q) copy here is cheaper (docs/training.md "Throughput", session 19)."""
+    Autograd's own backward of the permute would hand every level's :class:`_WeightedSum` the same permuted
+    gradient, which each would copy to contiguous; this makes the one copy for all levels."""
 
     @staticmethod
     def forward(ctx, x: Tensor, b: int) -> Tensor:  # type: ignore[override]
