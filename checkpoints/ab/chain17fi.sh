@@ -7,8 +7,9 @@
 # what the encoder's cross-attention samples are fixed too). Session 18: arm "drop" (clips.infrastructure_dropout=DROP,
 # default 0.3: that share of the clips comes without its infrastructure sweeps), out runs/ab/fi17_drop<DROP>_s<seed>;
 # arm "content" (model.encoder.content_gate: the side weights from what each side sampled). TAG=... suffixes the out.
-# Session 19: GATE_LR=<f> (default 1) sets optim.gate_lr_mult, the gates' learning-rate factor.
-#   SEED=11 bash checkpoints/ab/chain17fi.sh off|on|gate|both|features|drop|content      (SRC=... a frozen copy of src)
+# Session 19: GATE_LR=<f> (default 1) sets optim.gate_lr_mult, the gates' learning-rate factor; arm "scale"
+# (model.encoder.side_scale: v + m (a * i - b * v), a = b = 0.5 to start).
+#   SEED=11 bash checkpoints/ab/chain17fi.sh off|on|gate|both|features|drop|content|scale  (SRC=... a frozen copy of src)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -19,6 +20,7 @@ seed=${SEED:-11}
 fine=false
 gate=false
 content=false
+scale=false
 features=false
 drop=0
 name=$arm
@@ -30,12 +32,13 @@ case "$arm" in
   features) features=true ;;
   drop) drop=${DROP:-0.3}; name=drop$drop ;;
   content) content=true ;;
-  *) echo "arm: off, on, gate, both, features, drop or content" >&2; exit 2 ;;
+  scale) scale=true ;;
+  *) echo "arm: off, on, gate, both, features, drop, content or scale" >&2; exit 2 ;;
 esac
 PYTHONPATH=$SRC letvic train --data /work/data/sim_benchmark_x52 --preset small --set threads=1 --set num_workers=1 \
   --set log_every=20 --no-progress --set max_iters=${STEPS:-600} --set optim.warmup_iters=20 --set optim.lr=5e-5 \
   --set freeze_backbone=true --set freeze_features=$features --set checkpoint_every=100 --set val_every=${VAL_EVERY:-600} --set seed=$seed \
   --set clips.infrastructure_dropout=$drop --set model.decoder.fine_bev_infrastructure=$fine --set model.encoder.side_gate=$gate \
-  --set model.encoder.content_gate=$content --set optim.gate_lr_mult=${GATE_LR:-1} \
+  --set model.encoder.content_gate=$content --set model.encoder.side_scale=$scale --set optim.gate_lr_mult=${GATE_LR:-1} \
   --set model.tracking.refresh_min_m=2 \
   --set init_from=runs/ab/det12c_letvic/final.safetensors --out runs/ab/fi17_${name}_s$seed${TAG:-}

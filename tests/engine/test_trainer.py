@@ -196,6 +196,15 @@ def test_init_from_weights_without_the_zero_started_modules_starts_them_at_zero(
     torch.testing.assert_close(a["fine_bev.proj.weight"], second.model.state_dict()["fine_bev.proj.weight"])
 
 
+def test_init_from_weights_without_the_side_scale_starts_it_at_the_mean(tmp_path):
+    first = train(FIXTURE, tmp_path / "a", _cfg(["max_iters=1"]), progress=False)
+    second = train(FIXTURE, tmp_path / "b", _cfg(["max_iters=1", "optim.lr=0", "optim.warmup_iters=0",
+                                                  "model.encoder.side_scale=true", "optim.gate_lr_mult=10",
+                                                  f"init_from={first.final_weights}"]), progress=False)
+    scales = {k: v for k, v in second.model.state_dict().items() if k.endswith(".cross_attn.side_scale")}
+    assert scales and all(torch.equal(v, torch.full_like(v, 0.5)) for v in scales.values())
+
+
 def test_final_validation_is_logged(tmp_path):
     result = train(FIXTURE, tmp_path / "v", TrainConfig.for_preset("tiny", [
         "clips.length=2", "num_workers=0", "max_iters=1", "val_split=val"]), progress=False)

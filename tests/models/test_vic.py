@@ -205,10 +205,30 @@ def test_content_gate_starts_as_the_mean_and_follows_what_each_side_sampled():
         VICCrossAttention(C, 2, LEVELS, 4, 2, side_gate_sides=2, content_gate_sides=2)
 
 
+def test_side_scale_starts_as_the_mean_and_can_reach_the_sum():
+    scaled, veh, inf, (q, pos), raw, seen, _ = _zero_started_gate(6, "side_scale", side_scale=True)
+    r_veh, r_inf = raw([veh]), raw([inf])
+    with torch.no_grad():
+        scaled.side_scale.copy_(torch.stack([torch.zeros(C), torch.ones(C)]))  # b = 0, a = 1: the sum
+    torch.testing.assert_close(raw([veh, inf]), r_veh + seen * r_inf, atol=1e-4, rtol=1e-4)
+    with torch.no_grad():
+        scaled.side_scale.copy_(torch.stack([torch.ones(C), torch.ones(C)]))  # b = a = 1: the roadside where seen
+    torch.testing.assert_close(raw([veh, inf]), torch.where(seen, r_inf, r_veh), atol=1e-4, rtol=1e-4)
+    with torch.no_grad():
+        scaled.side_scale.fill_(0.5)
+    scaled.train()
+    scaled(q, pos, [veh, inf]).square().mean().backward()
+    assert scaled.side_scale.grad[0].abs().sum() > 0 and scaled.side_scale.grad[1].abs().sum() > 0
+    with pytest.raises(ValueError, match="exclude"):
+        VICCrossAttention(C, 2, LEVELS, 4, 2, content_gate_sides=2, side_scale=True)
+
+
 def test_the_model_config_refuses_both_gates_and_builds_the_one_asked_for():
     base = tiny()
-    with pytest.raises(ConfigError, match="side_gate and encoder.content_gate exclude each other"):
+    with pytest.raises(ConfigError, match="side_gate, encoder.content_gate and encoder.side_scale exclude each other"):
         replace(base, encoder=replace(base.encoder, side_gate=True, content_gate=True))
+    with pytest.raises(ConfigError, match="exclude each other"):
+        replace(base, encoder=replace(base.encoder, side_gate=True, side_scale=True))
     model = LETVIC(replace(base, encoder=replace(base.encoder, content_gate=True)))
     attns = [layer.cross_attn for layer in model.encoder.layers]
     assert attns and all(a.content_gate is not None and a.side_gate is None for a in attns)

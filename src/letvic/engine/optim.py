@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 
 #: parameter-name parts of the encoder's fusion gates (``OptimConfig.gate_lr_mult``)
-GATE_KEYS = (".side_gate.", ".content_gate.", ".content_gate_bias")
+GATE_KEYS = (".side_gate.", ".content_gate.", ".content_gate_bias", ".side_scale")
 
 
 @dataclass(frozen=True)
@@ -22,7 +22,7 @@ class OptimConfig:
     """Attributes:
     lr: peak learning rate. weight_decay: AdamW decoupled decay.
     backbone_lr_mult: factor for parameters whose name starts with one of ``backbone_prefixes``.
-    gate_lr_mult: factor for the encoder's side-gate / content-gate parameters (names containing one of
+    gate_lr_mult: factor for the encoder's side-gate / content-gate / side-scale parameters (names containing one of
         ``GATE_KEYS``; 1: they stay in the default group). Zero-initialised gate logits move by about lr per
         step, so a 600-step fine-tune at 5e-5 leaves them within 0.01 of zero - the mean of the sides.
     grad_clip: max global gradient norm (0 disables). warmup_iters: linear warm-up length.

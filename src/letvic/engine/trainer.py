@@ -49,7 +49,7 @@ from letvic.overrides import apply_overrides, from_dict, to_dict
 #: state-dict key patterns (regular expressions) that ``init_from`` weights may lack: the modules they name then
 #: start from their own initialisation (see :func:`train`)
 FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", r"\.cross_attn\.side_gate\.",
-              r"\.cross_attn\.content_gate")
+              r"\.cross_attn\.content_gate", r"\.cross_attn\.side_scale$")
 
 
 class Architecture(enum.Enum):
@@ -505,7 +505,8 @@ def train(data: str | Path, out: str | Path, cfg: TrainConfig, resume: bool = Fa
         tensors, init_metadata = load_weights(cfg.init_from)
         own = model.state_dict()
         # modules a model trained without them starts from their own initialisation: the codec, the fine map's
-        # infrastructure term and the side gates (both zero-initialised: the same outputs until they learn)
+        # infrastructure term and the side gates (zero-initialised) and the side scale (0.5: the mean) - the same
+        # outputs until they learn
         fresh = [p for p in FRESH_KEYS
                  if any(re.search(p, k) for k in own) and not any(re.search(p, k) for k in tensors)]
         tensors |= {k: v for k, v in own.items() if any(re.search(p, k) for p in fresh)}

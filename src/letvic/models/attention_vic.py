@@ -110,9 +110,10 @@ class VICCrossAttention(nn.Module):
 
     def __init__(self, embed_dims: int, num_heads: int, num_levels: int, num_points: int, height_anchors: int,
                  dropout: float = 0.0, query_chunk: int | None = None, side_gate_sides: int = 0,
-                 content_gate_sides: int = 0) -> None:
+                 content_gate_sides: int = 0, side_scale: bool = False) -> None:
         """``side_gate_sides`` / ``content_gate_sides``: the most sides a side gate (logits from the query) / a
-        content gate (logits from each side's sample) weighs; 0: no such gate. At most one of them."""
+        content gate (logits from each side's sample) weighs; 0: no such gate. ``side_scale``: the two sides
+        combined as ``v + m x (a * i - b * v)`` (``BEVEncoderConfig.side_scale``). At most one of the three."""
         super().__init__()
         if embed_dims % num_heads:
             raise ValueError(f"embed_dims {embed_dims} must be divisible by num_heads {num_heads}")
@@ -127,12 +128,14 @@ class VICCrossAttention(nn.Module):
         self.value_proj = nn.Linear(embed_dims, embed_dims)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
         self.dropout = Dropout(dropout)
-        if side_gate_sides and content_gate_sides:
-            raise ValueError("a side gate and a content gate exclude each other")
+        if bool(side_gate_sides) + bool(content_gate_sides) + side_scale > 1:
+            raise ValueError("a side gate, a content gate and a side scale exclude each other")
         self.side_gate = nn.Linear(embed_dims, side_gate_sides * num_heads) if side_gate_sides else None
         self.content_gate = nn.Linear(embed_dims, num_heads) if content_gate_sides else None
         self.content_gate_bias = (nn.Parameter(torch.zeros(content_gate_sides, num_heads)) if content_gate_sides
                                   else None)
+        # (2, C): row 0 b (taken off the vehicle's sample), row 1 a (the infrastructure's); 0.5: the mean
+        self.side_scale = nn.Parameter(torch.full((2, embed_dims), 0.5)) if side_scale else None
         for gate in (self.side_gate, self.content_gate):
             if gate is not None:
                 nn.init.zeros_(gate.weight)
@@ -210,8 +213,13 @@ class VICCrossAttention(nn.Module):
         return query + self.dropout(self.output_proj(self._combine(qp, outs, masks)))
 
     def _combine(self, qp: Tensor, outs: list[Tensor], masks: list[Tensor]) -> Tensor:
-        """Per query, the mean of the sides that see it, or with a gate their softmax-weighted sum per head.
-        outs: (B, Q, C) per sampled side (vehicle first), masks: (B, Q) bool."""
+        """Per query, the mean of the sides that see it, with a gate their softmax-weighted sum per head, with
+        the side scale ``v + m x (a * i - b * v)``. outs: (B, Q, C) per sampled side (vehicle first), masks:
+        (B, Q) bool."""
+        if self.side_scale is not None and len(outs) == 2:
+            seen = masks[1].unsqueeze(-1).to(outs[0].dtype)
+            b_veh, a_inf = self.side_scale.to(outs[0].dtype)
+            return outs[0] + seen * (a_inf * outs[1] - b_veh * outs[0])
         if (self.side_gate is None and self.content_gate is None) or len(outs) == 1:
             acc, count = outs[0], masks[0].unsqueeze(-1).to(outs[0].dtype)
             for out, mask in zip(outs[1:], masks[1:]):

@@ -40,7 +40,8 @@ class BEVEncoderLayer(nn.Module):
         self.norm1 = nn.LayerNorm(c)
         self.cross_attn = VICCrossAttention(c, cfg.num_heads, num_levels, cfg.cross_points, cfg.height_anchors,
                                             cfg.dropout, cfg.query_chunk, side_gate_sides=2 if cfg.side_gate else 0,
-                                            content_gate_sides=2 if cfg.content_gate else 0)
+                                            content_gate_sides=2 if cfg.content_gate else 0,
+                                            side_scale=cfg.side_scale)
         self.norm2 = nn.LayerNorm(c)
         self.ffn = nn.Sequential(nn.Linear(c, cfg.ffn_dims), nn.ReLU(inplace=True), Dropout(cfg.dropout),
                                  nn.Linear(cfg.ffn_dims, c), Dropout(cfg.dropout))

@@ -133,6 +133,11 @@ class BEVEncoderConfig:
         content_gate: the same softmax over sides, its logits from what each side sampled for the query
             (``Linear(sample) + per-side bias``, zero-initialised) - so a query can lean away from a side whose
             sample holds nothing of its object. Excludes ``side_gate``.
+        side_scale: the cross-attention combines the vehicle's sample v and the infrastructure's i as
+            ``v + m x (a * i - b * v)`` (m: the roadside sees the query; a, b learnt per channel, both from 0.5:
+            the released mean to start with) instead of the mean - unlike the gates' convex weights it can reach
+            the sum, which leaves the vehicle's evidence undiluted where the roadside adds nothing. Excludes
+            both gates.
         use_prev_bev_at_inference: carry the previous BEV at inference (the release does not; False
             only to reproduce it).
     """
@@ -151,6 +156,7 @@ class BEVEncoderConfig:
     query_chunk: int = 10000
     side_gate: bool = False
     content_gate: bool = False
+    side_scale: bool = False
     use_prev_bev_at_inference: bool = True
 
     @property
@@ -350,8 +356,9 @@ class ModelConfig:
             raise ConfigError("decoder.heatmap_offset / decoder.heatmap_score need decoder.query_init=bev_heatmap")
         if self.decoder.fine_bev_infrastructure and not self.decoder.fine_bev:
             raise ConfigError("decoder.fine_bev_infrastructure needs decoder.fine_bev=true")
-        if self.encoder.side_gate and self.encoder.content_gate:
-            raise ConfigError("encoder.side_gate and encoder.content_gate exclude each other: set one")
+        if self.encoder.side_gate + self.encoder.content_gate + self.encoder.side_scale > 1:
+            raise ConfigError("encoder.side_gate, encoder.content_gate and encoder.side_scale exclude each other: "
+                              "set one")
         if self.decoder.fine_bev:
             veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
             if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):
