@@ -4,7 +4,8 @@
 # setting (two data-parallel processes x 1 thread, num_workers=0, freeze_backbone=true), each on OLD (a commit, run
 # from a temporary git worktree) and on this working tree; round 2 runs them in the reverse order. One JSON per run
 # (bench_train.py's output) into OUT; a summary table (clips / s and the ratio to OLD's issue command in that round)
-# at the end. Needs an otherwise idle machine: every figure is a wall-clock rate.
+# at the end, and the median over the rounds of the shipped stage's ratio. Needs an otherwise idle machine: every
+# figure is a wall-clock rate.
 #   OLD=<commit> [ROUNDS=2] [STEPS=20] [OUT=docs/results/throughput/s18] bash benchmarks/throughput_code_ab.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,4 +49,10 @@ for code in ("old", "new"):
             v = json.load(open(f"{out}/r{r}_{code}_{name}.json"))["clips_per_s"]
             cells.append(f"{v:.3f} | {v / base:.2f}")
         print(f"| {code} code, {name.replace('_', ' ')} | " + " | ".join(cells) + " |")
+for code in ("old", "new"):  # the host drifts between rounds: the median of the within-round ratios
+    ratios = sorted(json.load(open(f"{out}/r{r}_{code}_shipped_stage.json"))["clips_per_s"]
+                    / json.load(open(f"{out}/r{r}_old_issue_command.json"))["clips_per_s"] for r in range(1, rounds + 1))
+    mid = len(ratios) // 2
+    median = ratios[mid] if len(ratios) % 2 else (ratios[mid - 1] + ratios[mid]) / 2
+    print(f"{code} code, shipped stage / old code's issue command: median {median:.2f} over {rounds} rounds")
 PY
