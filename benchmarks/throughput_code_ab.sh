@@ -37,7 +37,7 @@ for round in $(seq 1 "$ROUNDS"); do
   fi
 done
 python - "$OUT" "$ROUNDS" <<'PY'
-import json, sys
+import json, statistics, sys
 out, rounds = sys.argv[1], int(sys.argv[2])
 print("| run | " + " | ".join(f"round {r} clips / s | ratio" for r in range(1, rounds + 1)) + " |")
 print("|---|" + "---|---|" * rounds)
@@ -50,9 +50,8 @@ for code in ("old", "new"):
             cells.append(f"{v:.3f} | {v / base:.2f}")
         print(f"| {code} code, {name.replace('_', ' ')} | " + " | ".join(cells) + " |")
 for code in ("old", "new"):  # the host drifts between rounds: the median of the within-round ratios
-    ratios = sorted(json.load(open(f"{out}/r{r}_{code}_shipped_stage.json"))["clips_per_s"]
-                    / json.load(open(f"{out}/r{r}_old_issue_command.json"))["clips_per_s"] for r in range(1, rounds + 1))
-    mid = len(ratios) // 2
-    median = ratios[mid] if len(ratios) % 2 else (ratios[mid - 1] + ratios[mid]) / 2
+    median = statistics.median(json.load(open(f"{out}/r{r}_{code}_shipped_stage.json"))["clips_per_s"]
+                               / json.load(open(f"{out}/r{r}_old_issue_command.json"))["clips_per_s"]
+                               for r in range(1, rounds + 1))
     print(f"{code} code, shipped stage / old code's issue command: median {median:.2f} over {rounds} rounds")
 PY

@@ -61,6 +61,16 @@ def test_eval_zero_and_small_tensors():
     assert torch.equal(got, F.dropout(small, 0.5, True))  # below MIN_ELEMENTS: torch's own
 
 
+def test_p_the_grid_rounds_to_0_or_1_is_torch_dropout():
+    x = torch.randn(8, MIN_ELEMENTS)
+    for p in (1e-6, 1.0 - 1e-6):  # 0 or 1 on the 2^-15 grid: no division by zero, no dropout silently off
+        assert drop_probability(p) in (0.0, 1.0)
+        torch.manual_seed(6)
+        got = dropout(x, p)
+        torch.manual_seed(6)
+        assert torch.equal(got, F.dropout(x, p, True))
+
+
 def test_module_is_a_drop_in():
     m = Dropout(0.1)
     assert dict(m.state_dict()) == {} and "p=0.1" in repr(m)

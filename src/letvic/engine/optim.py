@@ -8,13 +8,15 @@ of 500 iterations.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import torch
 
-#: parameter-name parts of the encoder's fusion gates (``OptimConfig.gate_lr_mult``)
-GATE_KEYS = (".side_gate.", ".content_gate.", ".content_gate_bias", ".side_scale")
+#: parameter-name patterns (regular expressions) of the encoder's fusion gates and side scale
+#: (``OptimConfig.gate_lr_mult``; also among the trainer's ``FRESH_KEYS``)
+GATE_KEYS = (r"\bcross_attn\.side_gate\.", r"\bcross_attn\.content_gate", r"\bcross_attn\.side_scale$")
 
 
 @dataclass(frozen=True)
@@ -22,7 +24,7 @@ class OptimConfig:
     """Attributes:
     lr: peak learning rate. weight_decay: AdamW decoupled decay.
     backbone_lr_mult: factor for parameters whose name starts with one of ``backbone_prefixes``.
-    gate_lr_mult: factor for the encoder's side-gate / content-gate / side-scale parameters (names containing one of
+    gate_lr_mult: factor for the encoder's side-gate / content-gate / side-scale parameters (names matching one of
         ``GATE_KEYS``; 1: they stay in the default group). Zero-initialised gate logits move by about lr per
         step, so a 600-step fine-tune at 5e-5 leaves them within 0.01 of zero - the mean of the sides.
     grad_clip: max global gradient norm (0 disables). warmup_iters: linear warm-up length.
@@ -63,7 +65,7 @@ def build_optimizer(named_params: Iterable[tuple[str, torch.nn.Parameter]], cfg:
             continue
         if name.startswith(cfg.backbone_prefixes):
             backbone.append(p)
-        elif cfg.gate_lr_mult != 1.0 and any(key in name for key in GATE_KEYS):
+        elif cfg.gate_lr_mult != 1.0 and any(re.search(key, name) for key in GATE_KEYS):
             gates.append(p)
         else:
             rest.append(p)

@@ -37,7 +37,7 @@ from letvic.engine.checkpoint import (check_state_dict, earlier_stages, init_fro
 from letvic.engine.clips import ClipConfig, ClipDataset, ReportingClips, first_item, raise_failure
 from letvic.engine.distributed import DistInfo, all_reduce_mean, broadcast_int, init_distributed
 from letvic.engine.hardware import hardware_name
-from letvic.engine.optim import OptimConfig, build_optimizer, build_scheduler, keep_fused
+from letvic.engine.optim import GATE_KEYS, OptimConfig, build_optimizer, build_scheduler, keep_fused
 from letvic.engine.run_log import RunLog
 from letvic.errors import ConfigError, DataFormatError, LetvicError
 from letvic.models.config import ModelConfig, preset
@@ -48,8 +48,7 @@ from letvic.overrides import apply_overrides, from_dict, to_dict
 
 #: state-dict key patterns (regular expressions) that ``init_from`` weights may lack: the modules they name then
 #: start from their own initialisation (see :func:`train`)
-FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", r"\.cross_attn\.side_gate\.",
-              r"\.cross_attn\.content_gate", r"\.cross_attn\.side_scale$")
+FRESH_KEYS = (r"^message\.", r"^fine_bev\.infrastructure\.", *GATE_KEYS)
 
 
 class Architecture(enum.Enum):

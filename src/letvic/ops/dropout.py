@@ -8,8 +8,9 @@ uniform over [0, 2^63)) and reads each word as four 16-bit lanes: three of 16 un
 dropped independently with probability ``round(p x 2^15) / 2^15`` - ``p`` to within 2^-16 (for p = 0.1,
 0.100006) - and the kept ones are scaled by 1 / (1 - that probability): the expectation is exact. Everything
 else (training / eval, the gradient, the global generator that ``torch.manual_seed`` seeds and checkpoints
-restore) is as ``torch.nn.Dropout``; other devices, and tensors of fewer than ``MIN_ELEMENTS`` elements (where
-the extra tensor operations cost more than the draws save), use ``torch.nn.functional.dropout`` itself.
+restore) is as ``torch.nn.Dropout``; other devices, tensors of fewer than ``MIN_ELEMENTS`` elements (where
+the extra tensor operations cost more than the draws save) and a ``p`` that the grid would round to 0 or 1 use
+``torch.nn.functional.dropout`` itself.
 """
 
 from __future__ import annotations
@@ -27,9 +28,14 @@ MIN_ELEMENTS = 16384
 _thresholds: dict[tuple[int, str], Tensor] = {}
 
 
+def _steps(p: float) -> int:
+    """``p`` in steps of 2^-15: the lanes' threshold."""
+    return round(p * 2 ** (_LANE_BITS - 1))
+
+
 def drop_probability(p: float) -> float:
     """The probability with which :func:`dropout` on CPU drops an element: ``p`` on a grid of 2^-15."""
-    return round(p * 2 ** (_LANE_BITS - 1)) / 2 ** (_LANE_BITS - 1)
+    return _steps(p) / 2 ** (_LANE_BITS - 1)
 
 
 def keep_mask(shape: torch.Size | tuple[int, ...], p: float, device: torch.device | str = "cpu") -> Tensor:
@@ -38,7 +44,7 @@ def keep_mask(shape: torch.Size | tuple[int, ...], p: float, device: torch.devic
     n = 1
     for s in shape:
         n *= int(s)
-    steps = round(p * 2 ** (_LANE_BITS - 1))
+    steps = _steps(p)
     thresholds = _thresholds.get((steps, str(device)))
     if thresholds is None:
         # three lanes uniform over [-2^15, 2^15), the top one over [0, 2^15): the same share below each threshold
@@ -60,11 +66,10 @@ def dropout(x: Tensor, p: float, training: bool = True) -> Tensor:
     """
     if not training or p == 0.0:
         return x
-    if x.device.type != "cpu" or not 0.0 < p < 1.0 or not x.is_floating_point() or x.numel() < MIN_ELEMENTS:
-        return F.dropout(x, p, training)
     q = drop_probability(p)
-    if q == 0.0:
-        return x
+    if (x.device.type != "cpu" or not 0.0 < q < 1.0 or not x.is_floating_point()  # p within 2^-16 of 0 or 1 too
+            or x.numel() < MIN_ELEMENTS):
+        return F.dropout(x, p, training)
     return x * keep_mask(x.shape, p).to(x.dtype).mul_(1.0 / (1.0 - q))
 
 
