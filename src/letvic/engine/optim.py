@@ -58,7 +58,8 @@ def build_optimizer(named_params: Iterable[tuple[str, torch.nn.Parameter]], cfg:
     gates (lr x gate_lr_mult), and the rest.
 
     With every parameter on CPU or CUDA, PyTorch's fused AdamW (one kernel over all tensors; the same update to
-    float rounding): the `small` tracking stage's step takes 1.6 ms instead of 11 on one CPU thread."""
+    float rounding): the `small` tracking stage's step takes 1.50 ms instead of 9.62 on one CPU thread
+    (``benchmarks/bench_train_ops.py``)."""
     backbone, gates, rest = [], [], []
     for name, p in named_params:
         if not p.requires_grad:
