@@ -69,6 +69,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--clip-length", type=int, default=3)
     ap.add_argument("--profile-steps", type=int, default=3, help="steps under torch.profiler, after the timed ones")
+    ap.add_argument("--by-shape", action="store_true",
+                    help="the operator table grouped by input shapes as well (torch.profiler record_shapes)")
     ap.add_argument("--top", type=int, default=15)
     ap.add_argument("--json", action="store_true", help="print the phases as JSON")
     ap.add_argument("--compile", action="store_true",
@@ -129,7 +131,7 @@ def main(argv: list[str] | None = None) -> None:
     run(args.steps)  # the phase table: no profiler running
     wall = time.perf_counter() - wall0
     timer.active = False
-    prof = torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU])
+    prof = torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU], record_shapes=args.by_shape)
     with prof:
         run(args.profile_steps)  # the operator table (profiling slows the steps down)
 
@@ -152,7 +154,9 @@ def main(argv: list[str] | None = None) -> None:
         for k, v in per_step.items():
             print(f"| {k} | {v:.1f} | {100 * v / step_ms:.0f} % |")
         print(f"| **step (wall)** | **{step_ms:.1f}** | |")
-    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=args.top))
+    table = prof.key_averages(group_by_input_shape=args.by_shape)
+    print(table.table(sort_by="self_cpu_time_total", row_limit=args.top, max_name_column_width=40,
+                      max_shapes_column_width=110))
 
 
 if __name__ == "__main__":

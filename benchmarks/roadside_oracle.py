@@ -1,0 +1,205 @@
+#!/usr/bin/env python
+"""How much could the roadside buy on a split? A model's results with every roadside-only object made perfect.
+
+Each cooperative GT box carries ``from_side``: labelled by the vehicle only ("veh"), the infrastructure only
+("inf") or both ("veh_inf"). A vehicle-only model can hardly find the "inf" objects; a cooperative model that used
+the roadside perfectly for them, and changed nothing else, would score what this script computes: for each
+model's suite outputs (``detection.json`` and ``tracking.json`` of one latency, e.g.
+``BENCH/track/main/letv_small/0ms``), per frame,
+
+1. the model's boxes matched to a roadside-only GT box are taken out (matched to the frame's GT in range: greedy
+   per frame and class, best score first, centre distance on the ground plane <= ``--radius``, one box per GT,
+   any score);
+2. every roadside-only GT box inside its class range is added as it is: score 1, the label's own velocity; in
+   the tracking file under the track id the model gives that object where the vehicle sees it (the model's id
+   matched to it most often, same matching, in its frames labelled "veh" or "veh_inf"), or ``oracle-<GT id>``
+   where the model never holds it - so the oracle adds no identity switch where an object enters or leaves the
+   vehicle's view (a box of the model's under an id the oracle takes in that frame is taken out too).
+
+The metrics (mAP over the detection classes from the detection file, AMOTA over the tracking classes from the
+tracking file, spd-nuscenes-v1, as ``letvic evaluate``) of the model's own files and of the oracle files are
+printed side by side, with the per-class APs. The oracle is a bound on what the roadside-only objects can add,
+not on cooperation: it leaves every object the vehicle sees as the model had it (the roadside also helps there:
+partly occluded or sparse objects, docs/results/s17/recall_by_side_*.md).
+
+Usage: python benchmarks/roadside_oracle.py --data ROOT [--split val] [--radius 2.0] [--out DIR] [--json]
+       NAME=SUITE_OUTPUT_DIR [NAME=SUITE_OUTPUT_DIR ...]
+
+``--out DIR`` also writes the oracle files (``DIR/NAME/detection.json``, ``tracking.json``) at the results
+files' documented precision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from letvic.data.formats import open_dataset
+from letvic.errors import LetvicError
+from letvic.eval.filtering import in_class_range
+from letvic.eval.ground_truth import build_ground_truth
+from letvic.eval.metrics import evaluate_detection, evaluate_tracking
+from letvic.eval.protocol import SPD_NUSCENES_V1
+from letvic.eval.results import Results, ResultKind, SampleBoxes, read_results, write_results
+from letvic.geometry.boxes import Boxes3D
+
+ROADSIDE_ONLY = "inf"
+
+
+@dataclass
+class FrameGT:
+    """One frame's GT boxes inside their class range (protocol detection classes): world-frame boxes and (N,)
+    classes, track ids and labelling sides."""
+
+    boxes: Boxes3D
+    class_name: np.ndarray
+    track_id: np.ndarray
+    from_side: np.ndarray
+
+    def select(self, keep: np.ndarray) -> FrameGT:
+        return FrameGT(self.boxes.select(keep), self.class_name[keep], self.track_id[keep], self.from_side[keep])
+
+    @property
+    def roadside_only(self) -> np.ndarray:
+        return self.from_side == ROADSIDE_ONLY
+
+
+def in_range_gt(dataset) -> dict[str, FrameGT]:
+    """Sample token -> the frame's GT inside the protocol's class ranges."""
+    classes = set(SPD_NUSCENES_V1.detection_classes)
+    out = {}
+    for i in range(len(dataset)):
+        f = dataset.get(i, load_points=False)
+        boxes = f.gt.boxes.transform(f.vehicle.T_world_from_lidar, "world")
+        ego = f.vehicle.T_world_from_ego[:3, 3]
+        keep = (np.array([c in classes for c in f.gt.class_name], dtype=bool)
+                & in_class_range(boxes, f.gt.class_name, ego, SPD_NUSCENES_V1.class_range))
+        out[f.frame_id] = FrameGT(boxes, np.asarray(f.gt.class_name, dtype=object),
+                                  np.asarray(f.gt.track_id, dtype=object), np.asarray(f.gt.from_side)).select(keep)
+    return out
+
+
+def match(sample: SampleBoxes, gt: FrameGT, radius: float) -> np.ndarray:
+    """(N,) int: the GT index each of the sample's boxes is matched to, -1 for none (greedy per frame, best score
+    first, same class, ground-plane centre distance <= radius, one box per GT)."""
+    matched = np.full(len(sample), -1, dtype=np.int64)
+    used = np.zeros(len(gt.class_name), dtype=bool)
+    gxy = gt.boxes.center[:, :2]
+    for k in np.argsort(-sample.score, kind="stable"):
+        if used.all():
+            break
+        d = np.hypot(*(gxy - sample.boxes.center[k, :2]).T)
+        ok = ~used & (gt.class_name == sample.class_name[k]) & (d <= radius)
+        if ok.any():
+            matched[k] = int(np.argmin(np.where(ok, d, np.inf)))
+            used[matched[k]] = True
+    return matched
+
+
+def inherited_ids(results: Results, gt: dict[str, FrameGT], radius: float) -> dict[str, str]:
+    """GT track id -> the model's track id matched to it most often in the frames the vehicle labels it."""
+    votes: dict[str, Counter] = {}
+    for token, frame in gt.items():
+        sample = results.samples.get(token)
+        if sample is None:
+            continue
+        for k, g in enumerate(match(sample, frame, radius)):
+            if g >= 0 and not frame.roadside_only[g]:
+                votes.setdefault(frame.track_id[g], Counter())[sample.track_id[k]] += 1
+    return {t: c.most_common(1)[0][0] for t, c in votes.items()}
+
+
+def _concat(a: Boxes3D, b: Boxes3D) -> Boxes3D:
+    return Boxes3D(np.concatenate([a.center, b.center]), np.concatenate([a.size, b.size]),
+                   np.concatenate([a.yaw, b.yaw]), np.concatenate([a.velocity, b.velocity]), frame="world")
+
+
+def with_oracle(results: Results, gt: dict[str, FrameGT], radius: float) -> Results:
+    """``results`` with its boxes on roadside-only objects replaced by those objects' GT boxes (score 1)."""
+    tracking = results.kind is ResultKind.TRACKING
+    inherit = inherited_ids(results, gt, radius) if tracking else {}
+    samples = {}
+    for token, full in gt.items():
+        own = results.samples.get(token, SampleBoxes.empty(token))
+        taken = match(own, full, radius)
+        on_roadside_only = np.zeros(len(own), dtype=bool)
+        on_roadside_only[taken >= 0] = full.roadside_only[taken[taken >= 0]]
+        own = own.select(~on_roadside_only)
+        frame = full.select(full.roadside_only)
+        n = len(frame.class_name)
+        ids = None
+        if tracking:
+            ids = np.array([inherit.get(t, f"oracle-{t}") for t in frame.track_id], dtype=object)
+            own = own.select(~np.isin(own.track_id, ids))
+        samples[token] = SampleBoxes(
+            token, _concat(own.boxes, frame.boxes), np.concatenate([own.class_name, frame.class_name]),
+            np.concatenate([own.score, np.ones(n)]),
+            np.concatenate([own.track_id, ids]) if tracking else None)
+    return Results(results.kind, samples, results.meta)
+
+
+def scores(gt, detection: Results, tracking: Results) -> dict:
+    det = evaluate_detection(gt, detection, SPD_NUSCENES_V1)
+    trk = evaluate_tracking(gt, tracking, SPD_NUSCENES_V1)
+    return {"mAP": det.mAP, "AMOTA": trk.mean.amota,
+            "AP": {c: m.ap for c, m in det.per_class.items()},
+            "class_AMOTA": {c: m.amota for c, m in trk.per_class.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("models", nargs="+", metavar="NAME=SUITE_OUTPUT_DIR")
+    ap.add_argument("--data", required=True, help="SPD root")
+    ap.add_argument("--split", default="val")
+    ap.add_argument("--radius", type=float, default=2.0, help="match radius in metres (default 2.0)")
+    ap.add_argument("--out", type=Path, help="write the oracle results files into OUT/NAME/")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        named = []
+        for item in args.models:
+            name, sep, path = item.partition("=")
+            if not sep or not name or not path:
+                raise SystemExit(f"model {item!r}: expected NAME=SUITE_OUTPUT_DIR")
+            named.append((name, Path(path)))
+        dataset = open_dataset(args.data, split=args.split)
+        gt = build_ground_truth((dataset.get(i, load_points=False) for i in range(len(dataset))), SPD_NUSCENES_V1)
+        frames = in_range_gt(dataset)
+        rows = {}
+        for name, folder in named:
+            files = {kind: read_results(folder / f"{kind}.json", kind=kind, known_tokens=gt.sample_tokens)
+                     for kind in ("detection", "tracking")}
+            oracle = {kind: with_oracle(r, frames, args.radius) for kind, r in files.items()}
+            if args.out is not None:
+                for kind, r in oracle.items():
+                    write_results(args.out / name / f"{kind}.json", r)
+            rows[name] = scores(gt, files["detection"], files["tracking"])
+            rows[f"{name} + roadside-only oracle"] = scores(gt, oracle["detection"], oracle["tracking"])
+    except LetvicError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    n_gt = sum(int(f.roadside_only.sum()) for f in frames.values())
+    if args.json:
+        print(json.dumps({"split": args.split, "roadside_only_gt": n_gt, "rows": rows}))
+        return 0
+    det_classes = list(next(iter(rows.values()))["AP"])
+    trk_classes = list(next(iter(rows.values()))["class_AMOTA"])
+    print(f"{args.split}: {n_gt} roadside-only GT boxes in class range; match radius {args.radius} m")
+    print("| model | mAP | AMOTA | " + " | ".join(f"{c} AP" for c in det_classes) + " | "
+          + " | ".join(f"{c} AMOTA" for c in trk_classes) + " |")
+    print("|---|---|---|" + "---|" * (len(det_classes) + len(trk_classes)))
+    for name, r in rows.items():
+        print(f"| {name} | {r['mAP']:.3f} | {r['AMOTA']:.3f} | "
+              + " | ".join(f"{r['AP'][c]:.3f}" for c in det_classes) + " | "
+              + " | ".join(f"{r['class_AMOTA'][c]:.3f}" for c in trk_classes) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
