@@ -7,12 +7,14 @@
    against PyTorch's default for-loop implementation;
 3. one training call of the deformable attention's grid path (4 levels 64^2..8^2, 1600 queries, 4 heads of 16,
    4 points; a linear layer after it, as in the model): this tree's ``ops/deform_attn.py`` and, with
-   ``--compare-src DIR``, the one under ``DIR/letvic/ops/deform_attn.py`` (e.g. a worktree of an older commit).
+   ``--compare-src DIR``, the one under ``DIR/letvic/ops/deform_attn.py`` (e.g. a worktree of an older commit);
+   with ``--compile``, also the plain reference path (``ms_deform_attn_reference``: ``grid_sample`` per level, one
+   multiply and sum) eager and under ``torch.compile`` (inductor, compiled before the timing starts).
 
 Each figure is the minimum over ``--repeats`` interleaved repeats of the mean over ``--reps`` calls, in process CPU
 time (ms): this shared host moves wall-clock rates by 20-30 % within minutes. One thread.
 
-Usage: python benchmarks/bench_train_ops.py [--compare-src OLD_TREE/src] [--repeats 12] [--reps 8]
+Usage: python benchmarks/bench_train_ops.py [--compare-src OLD_TREE/src] [--compile] [--repeats 12] [--reps 8]
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ def _load(path: Path, name: str):
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--compare-src", type=Path, help="another tree's src/ whose deform_attn.py to time as well")
+    ap.add_argument("--compile", action="store_true",
+                    help="also time the reference deformable attention eager and under torch.compile")
     ap.add_argument("--repeats", type=int, default=12)
     ap.add_argument("--reps", type=int, default=8)
     args = ap.parse_args(argv)
@@ -81,6 +85,15 @@ def main(argv: list[str] | None = None) -> None:
     for label, module in versions.items():
         cases[f"deformable attention, grid path ({label})"] = (
             lambda m=module: proj(m.ms_deform_attn_grid(value, shapes, loc, weights)).sum().backward())
+
+    if args.compile:
+        compiled = torch.compile(deform_attn.ms_deform_attn_reference)
+        for label, fn in (("eager", deform_attn.ms_deform_attn_reference), ("torch.compile", compiled)):
+            cases[f"deformable attention, reference path, {label}"] = (
+                lambda f=fn: proj(f(value, shapes, loc, weights)).sum().backward())
+        start = time.perf_counter()
+        cases["deformable attention, reference path, torch.compile"]()
+        print(f"torch.compile: first call (compilation) {time.perf_counter() - start:.0f} s wall")
 
     best = {k: float("inf") for k in cases}
     for _ in range(args.repeats):
