@@ -28,6 +28,7 @@ import numpy as np
 
 from letvic.data.formats import open_dataset
 from letvic.errors import LetvicError
+from letvic.eval.centre_matching import match_centres
 from letvic.eval.filtering import in_class_range
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import Results, read_results
@@ -85,15 +86,11 @@ def recall(gt: dict[str, FrameGT], results: Results, score: float, radius: float
         if pred is not None:
             keep = (pred.score >= score) & in_class_range(pred.boxes, pred.class_name, frame.ego,
                                                           SPD_NUSCENES_V1.class_range)
-            order = np.argsort(-pred.score[keep], kind="stable")
-            xy, names = pred.boxes.center[keep][order, :2], pred.class_name[keep][order]
-            for p, name in zip(xy, names):
-                r.boxes += 1
-                d = np.hypot(*(frame.xy - p).T) if len(frame.xy) else np.zeros(0)
-                ok = ~used & (frame.class_name == name) & (d <= radius)
-                if ok.any():
-                    used[np.argmin(np.where(ok, d, np.inf))] = True
-                    r.boxes_matched += 1
+            matched = match_centres(pred.boxes.center[keep, :2], pred.class_name[keep], pred.score[keep],
+                                    frame.xy, frame.class_name, radius)
+            r.boxes += len(matched)
+            r.boxes_matched += int((matched >= 0).sum())
+            used[matched[matched >= 0]] = True
         for c, s, u in zip(frame.class_name, frame.from_side, used):
             r.total[(c, s)] += 1
             r.matched[(c, s)] += int(u)

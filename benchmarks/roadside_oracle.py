@@ -42,6 +42,7 @@ import numpy as np
 
 from letvic.data.formats import open_dataset
 from letvic.errors import LetvicError
+from letvic.eval.centre_matching import match_centres
 from letvic.eval.filtering import in_class_range
 from letvic.eval.ground_truth import build_ground_truth
 from letvic.eval.metrics import evaluate_detection, evaluate_tracking
@@ -86,20 +87,9 @@ def in_range_gt(dataset) -> dict[str, FrameGT]:
 
 
 def match(sample: SampleBoxes, gt: FrameGT, radius: float) -> np.ndarray:
-    """(N,) int: the GT index each of the sample's boxes is matched to, -1 for none (greedy per frame, best score
-    first, same class, ground-plane centre distance <= radius, one box per GT)."""
-    matched = np.full(len(sample), -1, dtype=np.int64)
-    used = np.zeros(len(gt.class_name), dtype=bool)
-    gxy = gt.boxes.center[:, :2]
-    for k in np.argsort(-sample.score, kind="stable"):
-        if used.all():
-            break
-        d = np.hypot(*(gxy - sample.boxes.center[k, :2]).T)
-        ok = ~used & (gt.class_name == sample.class_name[k]) & (d <= radius)
-        if ok.any():
-            matched[k] = int(np.argmin(np.where(ok, d, np.inf)))
-            used[matched[k]] = True
-    return matched
+    """(N,) int: the GT index each of the sample's boxes is matched to, -1 for none (``match_centres``)."""
+    return match_centres(sample.boxes.center[:, :2], sample.class_name, sample.score, gt.boxes.center[:, :2],
+                         gt.class_name, radius)
 
 
 def inherited_ids(results: Results, gt: dict[str, FrameGT], radius: float) -> dict[str, str]:
