@@ -14,7 +14,8 @@ model's suite outputs (``detection.json`` and ``tracking.json`` of one latency, 
    the tracking file under the track id the model gives that object where the vehicle sees it (the model's id
    matched to it most often, same matching, in its frames labelled "veh" or "veh_inf"), or ``oracle-<GT id>``
    where the model never holds it - so the oracle adds no identity switch where an object enters or leaves the
-   vehicle's view (a box of the model's under an id the oracle takes in that frame is taken out too).
+   vehicle's view (a box of the model's under an id the oracle takes in that frame is taken out too; where one
+   model id would go to two objects of a frame, the second keeps ``oracle-<GT id>``).
 
 The metrics (mAP over the detection classes from the detection file, AMOTA over the tracking classes from the
 tracking file, spd-nuscenes-v1, as ``letvic evaluate``) of the model's own files and of the oracle files are
@@ -126,6 +127,9 @@ def with_oracle(results: Results, gt: dict[str, FrameGT], radius: float) -> Resu
         ids = None
         if tracking:
             ids = np.array([inherit.get(t, f"oracle-{t}") for t in frame.track_id], dtype=object)
+            for k in range(1, n):  # one model track inherited by two objects of a frame: the later takes its own
+                if ids[k] in ids[:k]:
+                    ids[k] = f"oracle-{frame.track_id[k]}"
             own = own.select(~np.isin(own.track_id, ids))
         samples[token] = SampleBoxes(
             token, _concat(own.boxes, frame.boxes), np.concatenate([own.class_name, frame.class_name]),

@@ -46,6 +46,12 @@ def test_roadside_only_boxes_are_replaced_and_keep_the_models_track_id(load_scri
     assert sorted(f2.track_id) == ["5", "7", "9", "oracle-b"]
     k = list(f2.track_id).index("7")
     assert f2.boxes.center[k, 0] == 0.5 and f2.score[k] == 1.0
+    # one model track matched to two objects: where both are roadside-only in a frame, only the first inherits it
+    gt2 = {"1": _frame(ro, [0.0, 20.0], ["a", "b"], ["veh", "veh"]),
+           "2": _frame(ro, [0.0, 20.0], ["a", "b"], ["inf", "inf"])}
+    one = Results(ResultKind.TRACKING,
+                  {"1": SampleBoxes("1", _boxes([0.0, 20.0]), ["car"] * 2, [0.9, 0.8], ["7", "7"])})
+    assert sorted(ro.with_oracle(one, gt2, 2.0).samples["2"].track_id) == ["7", "oracle-b"]
     # as a detection file: the same boxes, no ids
     det = ro.with_oracle(Results(ResultKind.DETECTION, {t: SampleBoxes(t, s.boxes, s.class_name, s.score)
                                                          for t, s in samples.items()}), gt, 2.0)
