@@ -11,6 +11,7 @@ Usage: python benchmarks/fusion_weights.py CKPT [CKPT ...] --data ROOT [--split 
 from __future__ import annotations
 
 import argparse
+import re
 
 import torch
 
@@ -44,8 +45,6 @@ def vehicle_weights(model, dataset, frames: int) -> torch.Tensor | None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    import re
-
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--data", required=True)

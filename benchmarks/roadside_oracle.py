@@ -72,12 +72,11 @@ class FrameGT:
         return self.from_side == ROADSIDE_ONLY
 
 
-def in_range_gt(dataset) -> dict[str, FrameGT]:
-    """Sample token -> the frame's GT inside the protocol's class ranges."""
+def in_range_gt(cooperative_frames) -> dict[str, FrameGT]:
+    """Sample token -> the frame's GT inside the protocol's class ranges (of ``CooperativeFrame``s)."""
     classes = set(SPD_NUSCENES_V1.detection_classes)
     out = {}
-    for i in range(len(dataset)):
-        f = dataset.get(i, load_points=False)
+    for f in cooperative_frames:
         boxes = f.gt.boxes.transform(f.vehicle.T_world_from_lidar, "world")
         ego = f.vehicle.T_world_from_ego[:3, 3]
         keep = (np.array([c in classes for c in f.gt.class_name], dtype=bool)
@@ -163,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"model {item!r}: expected NAME=SUITE_OUTPUT_DIR")
             named.append((name, Path(path)))
         dataset = open_dataset(args.data, split=args.split)
-        gt = build_ground_truth((dataset.get(i, load_points=False) for i in range(len(dataset))), SPD_NUSCENES_V1)
-        frames = in_range_gt(dataset)
+        labels = [dataset.get(i, load_points=False) for i in range(len(dataset))]  # read once, used twice
+        gt = build_ground_truth(labels, SPD_NUSCENES_V1)
+        frames = in_range_gt(labels)
         rows = {}
         for name, folder in named:
             files = {kind: read_results(folder / f"{kind}.json", kind=kind, known_tokens=gt.sample_tokens)
