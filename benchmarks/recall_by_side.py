@@ -26,24 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from letvic.data.formats import open_dataset
 from letvic.errors import LetvicError
 from letvic.eval.centre_matching import match_centres
 from letvic.eval.filtering import in_class_range
+from letvic.eval.ground_truth import GroundTruthFrame, ground_truth_from_spd
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import Results, read_results
 
 SIDES = ("veh", "inf", "veh_inf")
-
-
-@dataclass
-class FrameGT:
-    """One frame's in-range GT: (N, 2) world x, y, classes and from_side; (3,) the ego origin (world)."""
-
-    xy: np.ndarray
-    class_name: np.ndarray
-    from_side: np.ndarray
-    ego: np.ndarray
 
 
 @dataclass
@@ -63,31 +53,23 @@ class Recall:
         return self.boxes_matched / self.boxes if self.boxes else float("nan")
 
 
-def ground_truth(root: str, split: str) -> dict[str, FrameGT]:
+def ground_truth(root: str, split: str) -> dict[str, GroundTruthFrame]:
     """Sample token -> its GT inside the protocol's class ranges (world frame)."""
-    ds = open_dataset(root, split=split)
-    out = {}
-    for i in range(len(ds)):
-        f = ds.get(i, load_points=False)
-        boxes = f.gt.boxes.transform(f.vehicle.T_world_from_lidar, "world")
-        ego = f.vehicle.T_world_from_ego[:3, 3]
-        keep = in_class_range(boxes, f.gt.class_name, ego, SPD_NUSCENES_V1.class_range)
-        out[f.frame_id] = FrameGT(boxes.center[keep, :2], f.gt.class_name[keep], f.gt.from_side[keep], ego)
-    return out
+    return ground_truth_from_spd(root, split, SPD_NUSCENES_V1).in_class_range(SPD_NUSCENES_V1.class_range).frames
 
 
-def recall(gt: dict[str, FrameGT], results: Results, score: float, radius: float) -> Recall:
+def recall(gt: dict[str, GroundTruthFrame], results: Results, score: float, radius: float) -> Recall:
     """Greedy same-class centre matching per frame (best score first), see the module docstring; boxes outside
     their class range are left out, as the evaluation does."""
     r = Recall()
     for token, frame in gt.items():
         pred = results.samples.get(token)
-        used = np.zeros(len(frame.xy), dtype=bool)
+        used = np.zeros(len(frame), dtype=bool)
         if pred is not None:
-            keep = (pred.score >= score) & in_class_range(pred.boxes, pred.class_name, frame.ego,
+            keep = (pred.score >= score) & in_class_range(pred.boxes, pred.class_name, frame.ego_translation,
                                                           SPD_NUSCENES_V1.class_range)
             matched = match_centres(pred.boxes.center[keep, :2], pred.class_name[keep], pred.score[keep],
-                                    frame.xy, frame.class_name, radius)
+                                    frame.boxes.center[:, :2], frame.class_name, radius)
             r.boxes += len(matched)
             r.boxes_matched += int((matched >= 0).sum())
             used[matched[matched >= 0]] = True

@@ -36,7 +36,6 @@ import argparse
 import json
 import sys
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +43,7 @@ import numpy as np
 from letvic.data.formats import open_dataset
 from letvic.errors import LetvicError
 from letvic.eval.centre_matching import match_centres
-from letvic.eval.filtering import in_class_range
-from letvic.eval.ground_truth import build_ground_truth
+from letvic.eval.ground_truth import GroundTruthFrame, build_ground_truth
 from letvic.eval.metrics import evaluate_detection, evaluate_tracking
 from letvic.eval.protocol import SPD_NUSCENES_V1
 from letvic.eval.results import Results, ResultKind, SampleBoxes, read_results, write_results
@@ -54,45 +52,13 @@ from letvic.geometry.boxes import Boxes3D
 ROADSIDE_ONLY = "inf"
 
 
-@dataclass
-class FrameGT:
-    """One frame's GT boxes inside their class range (protocol detection classes): world-frame boxes and (N,)
-    classes, track ids and labelling sides."""
-
-    boxes: Boxes3D
-    class_name: np.ndarray
-    track_id: np.ndarray
-    from_side: np.ndarray
-
-    def select(self, keep: np.ndarray) -> FrameGT:
-        return FrameGT(self.boxes.select(keep), self.class_name[keep], self.track_id[keep], self.from_side[keep])
-
-    @property
-    def roadside_only(self) -> np.ndarray:
-        return self.from_side == ROADSIDE_ONLY
-
-
-def in_range_gt(cooperative_frames) -> dict[str, FrameGT]:
-    """Sample token -> the frame's GT inside the protocol's class ranges (of ``CooperativeFrame``s)."""
-    classes = set(SPD_NUSCENES_V1.detection_classes)
-    out = {}
-    for f in cooperative_frames:
-        boxes = f.gt.boxes.transform(f.vehicle.T_world_from_lidar, "world")
-        ego = f.vehicle.T_world_from_ego[:3, 3]
-        keep = (np.array([c in classes for c in f.gt.class_name], dtype=bool)
-                & in_class_range(boxes, f.gt.class_name, ego, SPD_NUSCENES_V1.class_range))
-        out[f.frame_id] = FrameGT(boxes, np.asarray(f.gt.class_name, dtype=object),
-                                  np.asarray(f.gt.track_id, dtype=object), np.asarray(f.gt.from_side)).select(keep)
-    return out
-
-
-def match(sample: SampleBoxes, gt: FrameGT, radius: float) -> np.ndarray:
+def match(sample: SampleBoxes, gt: GroundTruthFrame, radius: float) -> np.ndarray:
     """(N,) int: the GT index each of the sample's boxes is matched to, -1 for none (``match_centres``)."""
     return match_centres(sample.boxes.center[:, :2], sample.class_name, sample.score, gt.boxes.center[:, :2],
                          gt.class_name, radius)
 
 
-def inherited_ids(results: Results, gt: dict[str, FrameGT], radius: float) -> dict[str, str]:
+def inherited_ids(results: Results, gt: dict[str, GroundTruthFrame], radius: float) -> dict[str, str]:
     """GT track id -> the model's track id matched to it most often in the frames the vehicle labels it."""
     votes: dict[str, Counter] = {}
     for token, frame in gt.items():
@@ -100,7 +66,7 @@ def inherited_ids(results: Results, gt: dict[str, FrameGT], radius: float) -> di
         if sample is None:
             continue
         for k, g in enumerate(match(sample, frame, radius)):
-            if g >= 0 and not frame.roadside_only[g]:
+            if g >= 0 and frame.from_side[g] != ROADSIDE_ONLY:
                 votes.setdefault(frame.track_id[g], Counter())[sample.track_id[k]] += 1
     return {t: c.most_common(1)[0][0] for t, c in votes.items()}
 
@@ -110,7 +76,7 @@ def _concat(a: Boxes3D, b: Boxes3D) -> Boxes3D:
                    np.concatenate([a.yaw, b.yaw]), np.concatenate([a.velocity, b.velocity]), frame="world")
 
 
-def with_oracle(results: Results, gt: dict[str, FrameGT], radius: float) -> Results:
+def with_oracle(results: Results, gt: dict[str, GroundTruthFrame], radius: float) -> Results:
     """``results`` with its boxes on roadside-only objects replaced by those objects' GT boxes (score 1)."""
     tracking = results.kind is ResultKind.TRACKING
     inherit = inherited_ids(results, gt, radius) if tracking else {}
@@ -118,10 +84,11 @@ def with_oracle(results: Results, gt: dict[str, FrameGT], radius: float) -> Resu
     for token, full in gt.items():
         own = results.samples.get(token, SampleBoxes.empty(token))
         taken = match(own, full, radius)
+        roadside_only = full.from_side == ROADSIDE_ONLY
         on_roadside_only = np.zeros(len(own), dtype=bool)
-        on_roadside_only[taken >= 0] = full.roadside_only[taken[taken >= 0]]
+        on_roadside_only[taken >= 0] = roadside_only[taken[taken >= 0]]
         own = own.select(~on_roadside_only)
-        frame = full.select(full.roadside_only)
+        frame = full.select(roadside_only)
         n = len(frame.class_name)
         ids = None
         if tracking:
@@ -164,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         dataset = open_dataset(args.data, split=args.split)
         labels = [dataset.get(i, load_points=False) for i in range(len(dataset))]  # read once, used twice
         gt = build_ground_truth(labels, SPD_NUSCENES_V1)
-        frames = in_range_gt(labels)
+        # the oracle's boxes carry the labels' own velocities, not the evaluation's finite differences
+        frames = build_ground_truth(labels, SPD_NUSCENES_V1, estimate_velocity=False).in_class_range(
+            SPD_NUSCENES_V1.class_range).frames
         rows = {}
         for name, folder in named:
             files = {kind: read_results(folder / f"{kind}.json", kind=kind, known_tokens=gt.sample_tokens)
@@ -178,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     except LetvicError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    n_gt = sum(int(f.roadside_only.sum()) for f in frames.values())
+    n_gt = sum(int((f.from_side == ROADSIDE_ONLY).sum()) for f in frames.values())
     if args.json:
         print(json.dumps({"split": args.split, "roadside_only_gt": n_gt, "rows": rows}))
         return 0

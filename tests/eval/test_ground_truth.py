@@ -78,3 +78,21 @@ def test_in_class_range_strict_and_per_class():
     names = ["car", "car", "pedestrian", "bicycle", "truck"]
     keep = in_class_range(boxes, names, np.zeros(3), SPD_NUSCENES_V1.class_range)
     assert keep.tolist() == [False, True, True, False, False]
+
+
+def test_from_side_follows_the_boxes_through_filtering(scenes):
+    scene = scenes.Scene("0001", 1, [scenes.Track("1", "car", {0: (5.0, 0.0)})])
+    cf = scene.frames[0]
+    b = cf.gt.boxes
+    # a car 5 m ahead (roadside-only), an unknown class, a pedestrian 45 m ahead (beyond its 40 m), a car at 20 m
+    boxes = Boxes3D(np.vstack([b.center, b.center + [1, 0, 0], b.center + [40, 0, 0], b.center + [15, 0, 0]]),
+                    np.vstack([b.size] * 4), np.concatenate([b.yaw] * 4), frame="vehicle_lidar")
+    cf.gt = ObjectLabels(boxes, class_name=["car", "", "pedestrian", "car"], track_id=["1", "2", "3", "4"],
+                         from_side=["inf", "veh", "veh_inf", "veh"])
+    gt = build_ground_truth([cf])
+    frame = gt.frames["000000"]
+    assert list(frame.track_id) == ["1", "3", "4"] and list(frame.from_side) == ["inf", "veh_inf", "veh"]
+    near = gt.in_class_range(SPD_NUSCENES_V1.class_range).frames["000000"]
+    assert list(near.track_id) == ["1", "4"] and list(near.from_side) == ["inf", "veh"]
+    assert near.sequence_id == frame.sequence_id and near.boxes.frame == "world"
+    assert len(gt.frames["000000"]) == 3  # the split's GT itself is left as it was

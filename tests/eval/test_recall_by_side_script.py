@@ -42,17 +42,17 @@ def _results(path: Path, shift=None, rename=None, score=0.9) -> Path:
 def test_perfect_boxes_recall_everything_and_a_moved_or_renamed_box_is_missed(tmp_path, load_script):
     rs = load_script("benchmarks/recall_by_side.py")
     gt = rs.ground_truth(str(FIXTURE), "val")
-    assert sum(len(g.xy) for g in gt.values()) > 0
+    assert sum(len(g) for g in gt.values()) > 0
     from letvic.eval.results import read_results
 
     perfect = rs.recall(gt, read_results(_results(tmp_path / "p.json")), score=0.3, radius=2.0)
     assert all(v["recall"] == 1.0 for v in perfect.table().values()) and perfect.precision == 1.0
     assert {k.split("/")[1] for k in perfect.table()} <= set(rs.SIDES)
     # one in-range GT box: moved 3 m (beyond the radius) in one file, renamed in another
-    token = next(t for t, g in gt.items() if len(g.xy))
+    token = next(t for t, g in gt.items() if len(g))
     ds = open_dataset(FIXTURE, split="val")
     frame = next(ds.get(i, load_points=False) for i in range(len(ds)) if ds.get(i, load_points=False).frame_id == token)
-    xy0 = gt[token].xy[0]
+    xy0 = gt[token].boxes.center[0, :2]
     world = frame.gt.boxes.transform(frame.vehicle.T_world_from_lidar, "world").center[:, :2]
     j = int(np.argmin(np.hypot(*(world - xy0).T)))
     key = f"{gt[token].class_name[0]}/{gt[token].from_side[0]}"

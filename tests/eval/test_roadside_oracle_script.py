@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from letvic.data.formats import open_dataset
+from letvic.eval.ground_truth import GroundTruthFrame
 from letvic.eval.results import Results, ResultKind, SampleBoxes
 from letvic.geometry.boxes import Boxes3D
 
@@ -21,17 +22,17 @@ def _boxes(xs) -> Boxes3D:
                    np.zeros(n), frame="world")
 
 
-def _frame(ro, xs, ids, sides):
-    return ro.FrameGT(_boxes(xs), np.array(["car"] * len(xs), dtype=object), np.array(ids, dtype=object),
-                      np.array(sides))
+def _frame(xs, ids, sides):
+    return GroundTruthFrame("t", "seq", 0.0, np.zeros(3), _boxes(xs), np.array(["car"] * len(xs), dtype=object),
+                            np.array(ids, dtype=object), np.array(sides, dtype=object))
 
 
 def test_roadside_only_boxes_are_replaced_and_keep_the_models_track_id(load_script):
     ro = load_script("benchmarks/roadside_oracle.py")
     # GT object "a" at x = 0: seen by the vehicle in frame 1, roadside-only in frame 2; "b" at x = 20: roadside-only
     # in both frames; "c" at x = 40: the vehicle's
-    gt = {"1": _frame(ro, [0.0, 20.0, 40.0], ["a", "b", "c"], ["veh_inf", "inf", "veh"]),
-          "2": _frame(ro, [0.5, 20.0, 40.0], ["a", "b", "c"], ["inf", "inf", "veh"])}
+    gt = {"1": _frame([0.0, 20.0, 40.0], ["a", "b", "c"], ["veh_inf", "inf", "veh"]),
+          "2": _frame([0.5, 20.0, 40.0], ["a", "b", "c"], ["inf", "inf", "veh"])}
     # the model holds "a" as track 7 in both frames (1.5 m off in frame 2), "c" as track 9, and a false box at 60 m
     samples = {"1": SampleBoxes("1", _boxes([0.2, 40.0, 60.0]), ["car"] * 3, [0.9, 0.8, 0.4], ["7", "9", "5"]),
                "2": SampleBoxes("2", _boxes([2.0, 40.0, 60.0]), ["car"] * 3, [0.9, 0.8, 0.4], ["7", "9", "5"])}
@@ -47,8 +48,8 @@ def test_roadside_only_boxes_are_replaced_and_keep_the_models_track_id(load_scri
     k = list(f2.track_id).index("7")
     assert f2.boxes.center[k, 0] == 0.5 and f2.score[k] == 1.0
     # one model track matched to two objects: where both are roadside-only in a frame, only the first inherits it
-    gt2 = {"1": _frame(ro, [0.0, 20.0], ["a", "b"], ["veh", "veh"]),
-           "2": _frame(ro, [0.0, 20.0], ["a", "b"], ["inf", "inf"])}
+    gt2 = {"1": _frame([0.0, 20.0], ["a", "b"], ["veh", "veh"]),
+           "2": _frame([0.0, 20.0], ["a", "b"], ["inf", "inf"])}
     one = Results(ResultKind.TRACKING,
                   {"1": SampleBoxes("1", _boxes([0.0, 20.0]), ["car"] * 2, [0.9, 0.8], ["7", "7"])})
     assert sorted(ro.with_oracle(one, gt2, 2.0).samples["2"].track_id) == ["7", "oracle-b"]

@@ -25,13 +25,14 @@ two-sided difference). NaN GT velocities are ignored by the devkit's AVE.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from letvic.data.structures import CooperativeFrame
+from letvic.eval.filtering import in_class_range
 from letvic.eval.protocol import SPD_NUSCENES_V1, EvalProtocol
 from letvic.eval.results import SampleBoxes
 from letvic.geometry.boxes import Boxes3D
@@ -52,6 +53,8 @@ class GroundTruthFrame:
         boxes: the N GT boxes, frame "world" (velocity: see the module docstring).
         class_name: (N,) object array of protocol class names.
         track_id: (N,) object array of track ids, unique within the frame.
+        from_side: (N,) object array, which side labelled each box: "veh", "inf" or "veh_inf" (cooperative
+            labels), "" where the labels do not say.
     """
 
     sample_token: str
@@ -61,9 +64,20 @@ class GroundTruthFrame:
     boxes: Boxes3D
     class_name: np.ndarray
     track_id: np.ndarray
+    from_side: np.ndarray
 
     def __len__(self) -> int:
         return len(self.boxes)
+
+    def select(self, keep: np.ndarray) -> GroundTruthFrame:
+        """The frame with the boxes ``keep`` ((N,) bool or indices) selects."""
+        return replace(self, boxes=self.boxes.select(keep), class_name=self.class_name[keep],
+                       track_id=self.track_id[keep], from_side=self.from_side[keep])
+
+    def in_class_range(self, class_range: Mapping[str, float]) -> GroundTruthFrame:
+        """The frame with only its boxes of a class in ``class_range`` (class -> metres) strictly inside that
+        range of the ego origin (:func:`letvic.eval.filtering.in_class_range`)."""
+        return self.select(in_class_range(self.boxes, self.class_name, self.ego_translation, class_range))
 
     def as_sample_boxes(self) -> SampleBoxes:
         """The GT as :class:`SampleBoxes` (score -1, the devkit's GT convention)."""
@@ -113,6 +127,12 @@ class GroundTruth:
     def __len__(self) -> int:
         return len(self.frames)
 
+    def in_class_range(self, class_range: Mapping[str, float]) -> GroundTruth:
+        """The same frames, each with only its boxes inside their class's range
+        (:meth:`GroundTruthFrame.in_class_range`)."""
+        return GroundTruth({t: f.in_class_range(class_range) for t, f in self.frames.items()}, self.protocol,
+                           self.stats)
+
 
 def _unique_track_ids(track_id: np.ndarray) -> tuple[np.ndarray, int]:
     seen: dict[str, int] = {}
@@ -151,8 +171,7 @@ def _estimate_velocities(frames: list[GroundTruthFrame]) -> list[GroundTruthFram
     for f, v in zip(frames, velocities):
         b = f.boxes
         boxes = Boxes3D(b.center, b.size, b.yaw, v, b.frame)
-        out.append(GroundTruthFrame(f.sample_token, f.sequence_id, f.timestamp, f.ego_translation, boxes,
-                                    f.class_name, f.track_id))
+        out.append(replace(f, boxes=boxes))
     return out
 
 
@@ -204,6 +223,7 @@ def build_ground_truth(
                 boxes=world,
                 class_name=np.asarray(labels.class_name, dtype=object),
                 track_id=track_id,
+                from_side=np.asarray(labels.from_side, dtype=object),
             )
         )
     out: dict[str, GroundTruthFrame] = {}

@@ -204,11 +204,7 @@ def _filtered_inputs(
     preds = {}
     missing = 0
     for token, f in gt.frames.items():
-        keep = in_class_range(f.boxes, f.class_name, f.ego_translation, class_range)
-        gt_frames.append(
-            GroundTruthFrame(f.sample_token, f.sequence_id, f.timestamp, f.ego_translation,
-                             f.boxes.select(keep), f.class_name[keep], f.track_id[keep])
-        )
+        gt_frames.append(f.in_class_range(class_range))
         sample = results.samples.get(token)
         if sample is None:
             missing += 1
