@@ -11,8 +11,9 @@
 # 10000 + 3 x 1200 = 13600 frames each, not counting the PointPillars backbone (the shipped pair: 17200).
 # Session 21: arm "letvic_scale", LET-VIC with model.encoder.side_scale (v + m (a * i - b * v)) and
 # optim.gate_lr_mult=100, the arm whose detection-stage A/B raised mAP and the cone's AP at both seeds (session 20);
-# run beside "letv" (side_scale needs a roadside, so LET-V is the same model either way).
-#   SRC=<frozen copy of src> nohup bash checkpoints/ab/chain18full.sh letvic|letvic_scale|letv > runs/ab/full18_<m>.log 2>&1 &
+# run beside "letv" (side_scale needs a roadside, so LET-V is the same model either way). Arm "letvic_mean": the
+# same LET-VIC with the mean of the sides (as shipped), the control that separates the scale from the recipe.
+#   SRC=<frozen copy of src> nohup bash checkpoints/ab/chain18full.sh letvic|letvic_scale|letvic_mean|letv > runs/ab/full18_<m>.log 2>&1 &
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -25,9 +26,10 @@ case "$m" in
   letvic) extra=(--set model.encoder.content_gate=true --set model.tracking.refresh_min_m=2) ;;
   letvic_scale) extra=(--set model.encoder.side_scale=true --set optim.gate_lr_mult=100
                        --set model.tracking.refresh_min_m=2) ;;
+  letvic_mean) extra=(--set model.tracking.refresh_min_m=2) ;;
   letv) extra=(--set model.use_infrastructure=false --set model.tracking.max_misses=8
                --set model.tracking.class_vote_decay=0.95) ;;
-  *) echo "model: letvic, letvic_scale or letv" >&2; exit 2 ;;
+  *) echo "model: letvic, letvic_scale, letvic_mean or letv" >&2; exit 2 ;;
 esac
 data=/work/data/sim_benchmark_x52
 keys=(--preset small --set model.decoder.fine_bev=true --set model.decoder.heatmap_offset=true
