@@ -25,22 +25,4 @@ PY
   letvic benchmark --data "$ROOT" --split val --suite latency --latencies 0 --models "$models" --out "$out" --threads 1 \
     --visual-frames 0 --no-progress ${ASSETS:+--assets "$ASSETS"}
 fi
-python - "$out" <<'PY'
-import json, sys
-from pathlib import Path
-names = {"letvic_small": "LET-VIC", "letv_small": "LET-V", "pointpillars_small_early": "PointPillars (early) + AB3DMOT",
-         "pointpillars_small_late": "PointPillars (late) + AB3DMOT",
-         "pointpillars_small_intermediate": "PointPillars (intermediate) + AB3DMOT",
-         "pointpillars_small_vehicle": "PointPillars (vehicle) + AB3DMOT"}
-print("| model | mAP | AMOTA | AMOTP | IDS | car AP / AMOTA | pedestrian AP / AMOTA | bicycle AP / AMOTA | cone AP |")
-print("|---|---|---|---|---|---|---|---|---|")
-for key, name in names.items():
-    path = Path(sys.argv[1]) / "track" / "main" / key / "0ms" / "metrics.json"
-    if not path.is_file():
-        continue
-    s = json.loads(path.read_text())["summary"]
-    pc = s["per_class"]
-    both = lambda c: f"{pc[c]['AP']:.3f} / {pc[c]['AMOTA']:.3f}"
-    print(f"| {name} | {s['mAP']:.3f} | {s['AMOTA']:.3f} | {s['AMOTP']:.3f} | {int(s['IDS'])} | {both('car')} | "
-          f"{both('pedestrian')} | {both('bicycle')} | {pc['traffic_cone']['AP']:.3f} |")
-PY
+python benchmarks/suite_per_class.py "$out"   # the per-class table (car AP@0.5 m and ATE added since session 22)

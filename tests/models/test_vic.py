@@ -12,7 +12,7 @@ from letvic.errors import ConfigError
 from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.attention_vic import (ProjectedSide, VICCrossAttention, height_anchor_points, inside_mask,
                                          project_anchors)
-from letvic.models.config import tiny
+from letvic.models.config import preset, tiny
 from letvic.models.letvic import LETVIC
 
 BEV = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 1.0)  # 16 x 16 queries
@@ -225,8 +225,13 @@ def test_side_scale_starts_as_the_mean_and_can_reach_the_sum():
 
 def test_the_model_config_refuses_both_gates_and_builds_the_one_asked_for():
     base = tiny()
-    with pytest.raises(ConfigError, match="side_gate, encoder.content_gate and encoder.side_scale exclude each other"):
+    with pytest.raises(ConfigError, match="side_gate, content_gate exclude each other"):
         replace(base, encoder=replace(base.encoder, side_gate=True, content_gate=True))
+    small = preset("small")  # it sets the side scale: a gate asked of it names the key that turns the scale off
+    assert small.encoder.side_scale
+    with pytest.raises(ConfigError, match="side_gate, side_scale exclude each other.*side_scale=false"):
+        replace(small, encoder=replace(small.encoder, side_gate=True))
+    LETVIC(replace(small, encoder=replace(small.encoder, side_gate=True, side_scale=False)))
     with pytest.raises(ConfigError, match="exclude each other"):
         replace(base, encoder=replace(base.encoder, side_gate=True, side_scale=True))
     model = LETVIC(replace(base, encoder=replace(base.encoder, content_gate=True)))
