@@ -225,7 +225,7 @@ def test_side_scale_starts_as_the_mean_and_can_reach_the_sum():
 
 def test_the_model_config_refuses_both_gates_and_builds_the_one_asked_for():
     base = tiny()
-    with pytest.raises(ConfigError, match="side_gate, content_gate exclude each other"):
+    with pytest.raises(ConfigError, match="side_gate, content_gate exclude each other: set one$"):
         replace(base, encoder=replace(base.encoder, side_gate=True, content_gate=True))
     small = preset("small")  # it sets the side scale: a gate asked of it names the key that turns the scale off
     assert small.encoder.side_scale

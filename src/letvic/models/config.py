@@ -358,8 +358,9 @@ class ModelConfig:
             raise ConfigError("decoder.fine_bev_infrastructure needs decoder.fine_bev=true")
         if self.encoder.side_gate + self.encoder.content_gate + self.encoder.side_scale > 1:
             on = [k for k in ("side_gate", "content_gate", "side_scale") if getattr(self.encoder, k)]
-            raise ConfigError(f"model.encoder: {', '.join(on)} exclude each other: set one (the small preset sets "
-                              "side_scale=true: add model.encoder.side_scale=false to use a gate)")
+            hint = (" (the small preset sets side_scale=true: add model.encoder.side_scale=false to use a gate)"
+                    if self.encoder.side_scale else "")
+            raise ConfigError(f"model.encoder: {', '.join(on)} exclude each other: set one{hint}")
         if self.decoder.fine_bev:
             veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
             if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):
