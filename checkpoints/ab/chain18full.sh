@@ -22,12 +22,16 @@ export PYTHONPATH=${SRC:-src}
 RUNS=runs/ab
 source benchmarks/train_run.sh
 m=$1
+# Since session 22 the small preset has side_scale=true, gate_lr_mult=100 and max_misses=8: every arm pins what it
+# ran with before that (side scale off and x1 unless the arm says otherwise, 5 misses for LET-VIC).
+before22=(--set model.encoder.side_scale=false --set optim.gate_lr_mult=1)
 case "$m" in
-  letvic) extra=(--set model.encoder.content_gate=true --set model.tracking.refresh_min_m=2) ;;
+  letvic) extra=("${before22[@]}" --set model.encoder.content_gate=true --set model.tracking.refresh_min_m=2
+                 --set model.tracking.max_misses=5) ;;
   letvic_scale) extra=(--set model.encoder.side_scale=true --set optim.gate_lr_mult=100
-                       --set model.tracking.refresh_min_m=2) ;;
-  letvic_mean) extra=(--set model.tracking.refresh_min_m=2) ;;
-  letv) extra=(--set model.use_infrastructure=false --set model.tracking.max_misses=8
+                       --set model.tracking.refresh_min_m=2 --set model.tracking.max_misses=5) ;;
+  letvic_mean) extra=("${before22[@]}" --set model.tracking.refresh_min_m=2 --set model.tracking.max_misses=5) ;;
+  letv) extra=("${before22[@]}" --set model.use_infrastructure=false --set model.tracking.max_misses=8
                --set model.tracking.class_vote_decay=0.95) ;;
   *) echo "model: letvic, letvic_scale, letvic_mean or letv" >&2; exit 2 ;;
 esac
