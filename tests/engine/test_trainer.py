@@ -231,8 +231,8 @@ def test_presets_backbone_learning_rate():
     assert TrainConfig.for_preset("paper").optim.backbone_lr_mult == 0.1
     small = TrainConfig.for_preset("small")
     assert small.optim.backbone_lr_mult == 1.0 and small.optim.lr == 1e-3
-    # the side scale of the small preset learns at 100 x the rate (docs/training.md "Session 20")
-    assert small.model.encoder.side_scale and small.optim.gate_lr_mult == 100.0
+    # neither preset sets a gate or the side scale, so neither speeds their learning rate up
+    assert not small.model.encoder.side_scale and small.optim.gate_lr_mult == 1.0
     assert TrainConfig.for_preset("paper").optim.gate_lr_mult == 1.0
     assert TrainConfig.for_preset("small", ["optim.backbone_lr_mult=0.1"]).optim.backbone_lr_mult == 0.1
 

@@ -227,13 +227,10 @@ def test_the_model_config_refuses_both_gates_and_builds_the_one_asked_for():
     base = tiny()
     with pytest.raises(ConfigError, match="side_gate, content_gate exclude each other: set one$"):
         replace(base, encoder=replace(base.encoder, side_gate=True, content_gate=True))
-    small = preset("small")  # it sets the side scale: a gate asked of it names the key that turns the scale off
-    assert small.encoder.side_scale
-    with pytest.raises(ConfigError, match="side_gate, side_scale exclude each other.*side_scale=false"):
-        replace(small, encoder=replace(small.encoder, side_gate=True))
-    LETVIC(replace(small, encoder=replace(small.encoder, side_gate=True, side_scale=False)))
-    with pytest.raises(ConfigError, match="exclude each other"):
+    with pytest.raises(ConfigError, match="side_gate, side_scale exclude each other: set one$"):
         replace(base, encoder=replace(base.encoder, side_gate=True, side_scale=True))
+    with pytest.raises(ConfigError, match="content_gate, side_scale exclude each other"):
+        replace(base, encoder=replace(base.encoder, content_gate=True, side_scale=True))
     model = LETVIC(replace(base, encoder=replace(base.encoder, content_gate=True)))
     attns = [layer.cross_attn for layer in model.encoder.layers]
     assert attns and all(a.content_gate is not None and a.side_gate is None for a in attns)

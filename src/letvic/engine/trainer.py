@@ -187,10 +187,8 @@ class TrainConfig:
             cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=10), checkpoint_every=50)
         elif name == "small":
             # trained from scratch: the released x0.1 for a (pretrained) backbone slows it down
-            # (docs/training.md "Backbone learning rate"); the side scale moves from the mean only at x100
-            # (docs/training.md "Session 19", "Session 20")
-            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100, backbone_lr_mult=1.0,
-                                             gate_lr_mult=100.0))
+            # (docs/training.md "Backbone learning rate")
+            cfg = replace(cfg, optim=replace(cfg.optim, lr=1e-3, warmup_iters=100, backbone_lr_mult=1.0))
         return apply_overrides(cfg, list(overrides))
 
     @classmethod

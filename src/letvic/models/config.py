@@ -358,9 +358,7 @@ class ModelConfig:
             raise ConfigError("decoder.fine_bev_infrastructure needs decoder.fine_bev=true")
         if self.encoder.side_gate + self.encoder.content_gate + self.encoder.side_scale > 1:
             on = [k for k in ("side_gate", "content_gate", "side_scale") if getattr(self.encoder, k)]
-            hint = (" (the small preset sets side_scale=true: add model.encoder.side_scale=false to use a gate)"
-                    if self.encoder.side_scale else "")
-            raise ConfigError(f"model.encoder: {', '.join(on)} exclude each other: set one{hint}")
+            raise ConfigError(f"model.encoder: {', '.join(on)} exclude each other: set one")
         if self.decoder.fine_bev:
             veh, bev = self.vehicle_pillars.point_cloud_range, self.encoder.bev_range
             if (veh[0], veh[1], veh[3], veh[4]) != (bev[0], bev[1], bev[3], bev[4]):
@@ -392,21 +390,20 @@ def small() -> ModelConfig:
         infrastructure_pillars=PillarConfig(point_cloud_range=INFRASTRUCTURE_RANGE, **pillar),
         trunk=TrunkConfig(stage_channels=(32, 64, 128), stage_layers=(1, 2, 2), fpn_channels=64, extra_levels=1,
                           bn_momentum=0.1),
-        # the side scale: its detection-stage A/B at two seeds and the session-21 re-run of the staged recipe
-        # (docs/training.md "Session 20", "Session 21"; trained at optim.gate_lr_mult=100, TrainConfig.for_preset)
+        # the two sides' mean, as released: the staged recipe with and without encoder.side_scale at equal frames
+        # (docs/training.md "Session 23")
         encoder=BEVEncoderConfig(bev_shape=(40, 40), embed_dims=64, num_layers=2, num_heads=4, ffn_dims=128,
-                                 tsa_points=4, cross_points=4, height_anchors=2, side_scale=True),
+                                 tsa_points=4, cross_points=4, height_anchors=2),
         # the localisation options of issue 17's A/Bs (docs/training.md "Recipe A/Bs", rounds 3-4)
         decoder=DecoderConfig(query_init=QueryInit.BEV_HEATMAP, num_queries=150, num_layers=3, num_heads=4,
                               ffn_dims=128, fine_bev=True, heatmap_offset=True, refinement=CenterRefinement.CELLS),
         # the tracking stage's label assignment (docs/training.md "Round 10")
         loss=LossConfig(intermediate_tracked_positives=True, last_layer_tracked_positives=True),
         # the lifecycle both trained small models chose on train (docs/training.md "Round 7", "Round 8",
-        # "Round 10", "Round 11", "Session 14", "Session 15", "Session 16", "Session 22"; both keep a track through
-        # 8 misses; LET-VIC's checkpoint gates its refresh from a 2 m floor and its class votes decay by 0.95; both
-        # list each box under its best two classes in the detection file, and each track under its two best in the
-        # tracking file)
-        tracking=TrackingConfig(birth_score=0.3, report_score=0.25, max_misses=8, duplicate_radius=0.5,
+        # "Round 10", "Round 11", "Session 14", "Session 15", "Session 16", "Session 22", "Session 23"; LET-VIC's
+        # checkpoint gates its refresh from a 2 m floor, LET-V's keeps a track through 8 misses; both list each box
+        # under its best two classes in the detection file, and each track under its two best in the tracking file)
+        tracking=TrackingConfig(birth_score=0.3, report_score=0.25, max_misses=5, duplicate_radius=0.5,
                                 refresh_radius=1.0, refresh_min_m=3.0, refresh_score=True, refresh_class=True,
                                 refresh_min_score=0.25, refresh_from_motion=True, velocity_gain=0.2,
                                 class_vote_decay=0.8, coasting_report_score=0.3, detection_classes=2,
