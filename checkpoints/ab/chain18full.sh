@@ -22,8 +22,10 @@ export PYTHONPATH=${SRC:-src}
 RUNS=runs/ab
 source benchmarks/train_run.sh
 m=$1
-# Since session 22 the small preset has side_scale=true, gate_lr_mult=100 and max_misses=8: every arm pins what it
-# ran with before that (side scale off and x1 unless the arm says otherwise, 5 misses for LET-VIC).
+# In session 22 the small preset had side_scale=true, gate_lr_mult=100 and max_misses=8 (session 23 went back to the
+# mean, x1 and 5): every arm pins what it ran with (side scale off and x1 unless the arm says otherwise, 5 misses
+# for LET-VIC), so it rebuilds its committed config.json with either preset. letvic_mean gave the LET-VIC shipped
+# since session 23.
 before22=(--set model.encoder.side_scale=false --set optim.gate_lr_mult=1)
 case "$m" in
   letvic) extra=("${before22[@]}" --set model.encoder.content_gate=true --set model.tracking.refresh_min_m=2
