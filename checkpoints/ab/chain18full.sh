@@ -14,6 +14,7 @@
 # run beside "letv" (side_scale needs a roadside, so LET-V is the same model either way). Arm "letvic_mean": the
 # same LET-VIC with the mean of the sides (as shipped), the control that separates the scale from the recipe.
 #   SRC=<frozen copy of src> nohup bash checkpoints/ab/chain18full.sh letvic|letvic_scale|letvic_mean|letv > runs/ab/full18_<m>.log 2>&1 &
+# Session 23: SEED=<s> (default 18) trains another seed of an arm into runs/ab/full18_<m>_s<s>_det / _trk.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . .venv/bin/activate
@@ -39,10 +40,11 @@ case "$m" in
 esac
 data=/work/data/sim_benchmark_x52
 keys=(--preset small --set model.decoder.fine_bev=true --set model.decoder.heatmap_offset=true
-      --set model.decoder.refinement=cells --set model.loss.intermediate_tracked_positives=true --set seed=18)
-train "full18_${m}_det" "$data" "${keys[@]}" "${extra[@]}" --set clips.length=1 --set max_iters=${DET_STEPS:-10000} \
+      --set model.decoder.refinement=cells --set model.loss.intermediate_tracked_positives=true --set seed=${SEED:-18})
+run=full18_${m}${SEED:+_s$SEED}
+train "${run}_det" "$data" "${keys[@]}" "${extra[@]}" --set clips.length=1 --set max_iters=${DET_STEPS:-10000} \
   --set val_every=2500 --set keep_val_weights=true --set checkpoint_every=250 \
   --set init_backbone_from=src/letvic/assets/models/pointpillars_small_vehicle.safetensors
-train "full18_${m}_trk" "$data" "${keys[@]}" "${extra[@]}" --set max_iters=${TRK_STEPS:-1200} --set optim.lr=5e-5 \
+train "${run}_trk" "$data" "${keys[@]}" "${extra[@]}" --set max_iters=${TRK_STEPS:-1200} --set optim.lr=5e-5 \
   --set optim.warmup_iters=20 --set freeze_backbone=true --set val_every=600 --set checkpoint_every=100 \
-  --set init_from=$RUNS/full18_${m}_det/final.safetensors
+  --set init_from=$RUNS/${run}_det/final.safetensors
