@@ -12,7 +12,7 @@ from letvic.errors import ConfigError
 from letvic.geometry.bev_grid import BEVGrid
 from letvic.models.attention_vic import (ProjectedSide, VICCrossAttention, height_anchor_points, inside_mask,
                                          project_anchors)
-from letvic.models.config import preset, tiny
+from letvic.models.config import tiny
 from letvic.models.letvic import LETVIC
 
 BEV = BEVGrid.from_range((-8.0, -8.0, -5.0, 8.0, 8.0, 3.0), 1.0)  # 16 x 16 queries
