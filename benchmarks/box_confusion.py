@@ -71,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     classes = [c for c in args.classes.split(",") if c]
     unknown = sorted(set(classes) - set(SPD_NUSCENES_V1.class_range))
+    if not classes:
+        print("error: --classes: expected at least one class", file=sys.stderr)
+        return 2
     if unknown:
         print(f"error: --classes: unknown {', '.join(unknown)} (expected some of "
               f"{', '.join(SPD_NUSCENES_V1.class_range)})", file=sys.stderr)
